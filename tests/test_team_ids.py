@@ -1,0 +1,52 @@
+"""Every registered id builds, and every team id runs random steps under SB3's vector envs."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+import sb3_nsr  # noqa: F401
+from sb3_nsr.envs import SOURCE_IDS, TEAM_IDS
+from wrappers import JointEnv, SingleAgentEnv
+
+
+@pytest.mark.parametrize("env_id", TEAM_IDS)
+def test_team_id_is_the_joint_adapter(env_id):
+    env = gym.make(env_id)
+    assert isinstance(env.unwrapped, JointEnv)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert info["local_obs"].shape == env.unwrapped.local_observation_space.shape
+
+
+@pytest.mark.parametrize("env_id", SOURCE_IDS)
+def test_source_id_is_one_learner_alone(env_id):
+    env = gym.make(env_id)
+    assert isinstance(env.unwrapped, SingleAgentEnv)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
+# "sb3_nsr:<id>" makes gym.make import the package first: SubprocVecEnv's workers start from a fresh
+# interpreter (forkserver) in which the ids are not registered yet.
+@pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
+@pytest.mark.parametrize("env_id", TEAM_IDS)
+def test_team_id_runs_random_steps_in_vec_env(env_id, vec_env_cls):
+    n_envs, n_steps = 4, 2_500  # 10,000 joint steps
+    vec_env = make_vec_env(f"sb3_nsr:{env_id}", n_envs=n_envs, seed=0, vec_env_cls=vec_env_cls)
+    vec_env.action_space.seed(0)
+    obs = vec_env.reset()
+    episodes = 0
+    for _ in range(n_steps):
+        actions = np.stack([vec_env.action_space.sample() for _ in range(n_envs)])
+        obs, rewards, dones, infos = vec_env.step(actions)
+        assert rewards.shape == (n_envs,) and np.isfinite(rewards).all()
+        for done, info in zip(dones, infos):
+            if done:
+                episodes += 1
+                assert "terminal_observation" in info and "TimeLimit.truncated" in info
+                assert "episode" in info  # the Monitor that make_vec_env adds
+    assert obs["obs"].shape == (n_envs, *vec_env.observation_space["obs"].shape)
+    assert episodes > 0
+    vec_env.close()
