@@ -162,8 +162,22 @@ def test_bumping_into_a_finished_robot():
     step(env, EAST, STOP)
     _, rew, _, _, _ = step(env, NORTH, EAST)
     _, rew, _, _, _ = step(env, NORTH, SOUTH)
-    assert rew == {"robot_1": 0.0, "robot_2": -10.0}
+    assert rew == {"robot_1": 0.0, "robot_2": 0.0}  # a bump outside the doorway costs nothing
     assert env.positions == {"robot_1": (5, 9), "robot_2": (4, 9)}
+
+
+def test_bump_outside_the_doorway_blocks_without_penalty():
+    env = gridworld_v0.parallel_env()
+    env.reset(options=placed(robot_1=(2, 2), robot_2=(2, 4)))
+    _, rew, _, _, _ = step(env, EAST, WEST)  # both into (2, 3)
+    assert rew == {"robot_1": 0.0, "robot_2": 0.0}
+    assert env.positions == {"robot_1": (2, 2), "robot_2": (2, 4)}
+    _, rew, _, _, _ = step(env, EAST, STOP)  # (2, 3) is free now: robot 1 moves next to robot 2
+    _, rew, _, _, _ = step(env, EAST, STOP)  # into the standing robot
+    assert rew == {"robot_1": 0.0, "robot_2": 0.0}
+    assert env.positions == {"robot_1": (2, 3), "robot_2": (2, 4)}
+    _, rew, _, _, _ = step(env, EAST, WEST)  # a swap is a collision anywhere
+    assert rew == {"robot_1": -10.0, "robot_2": -10.0}
 
 
 def test_moving_into_a_wall():
@@ -270,8 +284,8 @@ def test_local_view_is_the_source_task_observation(map_name, robot):
             obs, _ = source.reset(options=placed(**{robot: mine}))
             assert source.observation_space.contains(obs)
             np.testing.assert_array_equal(obs, infos[robot]["local_obs"])
-            if rew[robot] == -10.0:
-                continue  # the other robot got in the way: the worlds differ here, by design
+            if abs(mine[0] - theirs[0]) + abs(mine[1] - theirs[1]) <= 2:
+                continue  # the other robot may get in the way: the worlds differ here, by design
             obs, source_rew, _, _, _ = source.step(action)
             np.testing.assert_array_equal(obs, infos_after[robot]["local_obs"])
             assert source_rew == rew[robot]

@@ -33,15 +33,21 @@ Shipped maps (:data:`MAPS`), robot 1 goes top-left -> bottom-right, robot 2 top-
 event                                                   reward
 ======================================================  ===========================================
 the robot enters its goal                               +10 (once)
-collision: both robots would end the step in the same   -10 to each robot still under way; both
-cell (typically the doorway, but any cell counts, also  stay where they were (a finished robot's
-a robot standing still), or would swap cells            reward stays 0)
+collision: both robots would be in the doorway at once  -10 to each robot still under way; both
+(both move in, or one moves in while the other stands   stay where they were (a finished robot's
+there), or they would swap cells (anywhere)             reward stays 0)
+bump: both would end in the same cell outside the       0; both stay where they were (two robots
+doorway (also into a robot standing there)              never share a cell)
 anything else, and every step after reaching the goal   0
 ======================================================  ===========================================
 
+Collisions are the issue's and the paper's (Section 4.1: "if both agents end up in the shaded state (the
+doorway), we think collision occurs"): the robots interact at the doorway and nowhere else, except that
+they cannot pass through each other.
+
 A robot that reached its goal is finished: it stays on its goal for the rest of the episode, still occupies
-that cell (the other robot bumping into it is a collision for the mover), its actions are ignored and its
-rewards are 0. It remains in :attr:`agents` until the episode ends, because all agents end together.
+that cell (the other robot bumps into it), its actions are ignored and its rewards are 0. It remains in
+:attr:`agents` until the episode ends, because all agents end together.
 
 **Team reward** (:meth:`GridWorldEnv.team_reward`): the sum of the robots' rewards. The optimal team return is
 20 (+10 each, no collision).
@@ -312,6 +318,7 @@ class GridWorldEnv(ParallelEnv):
         flat_index = np.arange(height * width).reshape(height, width)
         self._next = move_table(~self.layout.walls, flat_index).tolist()
         self._goal_cell = {robot: self._flat(self.layout.goals[robot]) for robot in self.possible_agents}
+        self._doorway_cells = frozenset(self._flat(cell) for cell in self.layout.doorways)
         self._start_cell = {robot: self._flat(self.layout.starts[robot]) for robot in self.possible_agents}
         # Cells random starts are drawn from: floor that reaches the goal, not the goal itself.
         self._start_candidates = {
@@ -436,12 +443,15 @@ class GridWorldEnv(ParallelEnv):
 
         if len(targets) == 2:
             (r1, t1), (r2, t2) = targets.items()
-            if t1 == t2 or (t1 == pos[r2] and t2 == pos[r1]):
-                # Collision: nobody moves, and each robot still under way pays.
+            swap = t1 == pos[r2] and t2 == pos[r1]
+            if t1 == t2 or swap:
+                # Two robots never share a cell: both stay. Only the doorway and swaps are collisions that
+                # cost something, so the robots interact where the paper says they do and nowhere else.
                 targets = {r1: pos[r1], r2: pos[r2]}
-                for robot in (r1, r2):
-                    if not finished[robot]:
-                        rewards[robot] = COLLISION_REWARD
+                if swap or t1 in self._doorway_cells:
+                    for robot in (r1, r2):
+                        if not finished[robot]:
+                            rewards[robot] = COLLISION_REWARD
 
         for robot, cell in targets.items():
             pos[robot] = cell
