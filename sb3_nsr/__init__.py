@@ -4,5 +4,9 @@ Importing the package registers the Gymnasium ids of every task (see :mod:`sb3_n
 """
 
 import sb3_nsr.envs  # noqa: F401  (registers the Gymnasium ids)
+from sb3_nsr.qmix import QMIX
+from sb3_nsr.vdn import VDN
 
 __version__ = "0.1.0"
+
+__all__ = ["QMIX", "VDN", "__version__"]

@@ -1,0 +1,252 @@
+"""The team's networks: per-agent q-networks ``Q_i(o_i, .)``, a mixer, and the policy that holds both.
+
+The observation is the joint adapter's ``Dict`` (``"obs"``: the agents' observations stacked on axis 1,
+``"state"``: the global state), the action a ``MultiDiscrete`` with one entry per agent.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import preprocess_obs
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_nsr.common.torch_layers import SmallCNN
+
+
+def check_team_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
+    """Raise a ``ValueError`` that says what is wrong unless the spaces are those of a :class:`wrappers.JointEnv`."""
+    if not isinstance(observation_space, spaces.Dict) or {"obs", "state"} - set(observation_space.spaces):
+        raise ValueError(
+            "Team algorithms need the joint adapter's Dict observation space with keys 'obs' and 'state' "
+            f"(wrap the task in wrappers.JointEnv), got {observation_space}"
+        )
+    if not isinstance(action_space, spaces.MultiDiscrete) or action_space.nvec.ndim != 1:
+        raise ValueError(f"Team algorithms need a one-dimensional MultiDiscrete joint action space, got {action_space}")
+    if observation_space["obs"].shape[0] != len(action_space.nvec):
+        raise ValueError(
+            f"The joint observation stacks {observation_space['obs'].shape[0]} agents "
+            f"but the joint action has {len(action_space.nvec)}"
+        )
+
+
+def agent_observation_space(observation_space: spaces.Dict) -> spaces.Box:
+    """One agent's slice of the joint observation space."""
+    joint = observation_space["obs"]
+    return spaces.Box(joint.low[0], joint.high[0], dtype=joint.dtype)
+
+
+class AgentQNetworks(nn.Module):
+    """
+    The agents' q-networks. With ``share_parameters`` one network serves every agent and sees the agent's
+    id as a one-hot appended to its features (homogeneous agents, as in EPyMARL); otherwise each agent has
+    a network of its own (heterogeneous agents, such as the paper's two robots).
+
+    Agents with fewer actions than the largest action set get ``-inf`` on the actions they do not have,
+    so a greedy choice never picks them.
+
+    :param observation_space: one agent's observation space
+    :param action_nvec: number of actions of each agent
+    :param features_extractor_class: feature extractor applied to one agent's observation
+    :param features_extractor_kwargs: its keyword arguments
+    :param net_arch: hidden layer sizes after the features
+    :param activation_fn: activation function
+    :param share_parameters: one network for all agents (with agent id) or one per agent
+    :param normalize_images: divide image observations by 255
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        action_nvec: np.ndarray,
+        features_extractor_class: type[BaseFeaturesExtractor],
+        features_extractor_kwargs: dict[str, Any],
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        share_parameters: bool,
+        normalize_images: bool,
+    ) -> None:
+        super().__init__()
+        self.observation_space = observation_space
+        self.n_agents = len(action_nvec)
+        self.n_actions = int(max(action_nvec))
+        self.share_parameters = share_parameters
+        self.normalize_images = normalize_images
+        n_networks = 1 if share_parameters else self.n_agents
+        id_dim = self.n_agents if share_parameters else 0
+        self.extractors = nn.ModuleList(
+            features_extractor_class(observation_space, **features_extractor_kwargs) for _ in range(n_networks)
+        )
+        self.heads = nn.ModuleList(
+            nn.Sequential(*create_mlp(extractor.features_dim + id_dim, self.n_actions, net_arch, activation_fn))
+            for extractor in self.extractors
+        )
+        self.register_buffer("agent_ids", th.eye(self.n_agents), persistent=False)
+        missing = th.arange(self.n_actions)[None, :] >= th.as_tensor(action_nvec)[:, None]
+        self.register_buffer("missing_actions", missing if missing.any() else None, persistent=False)
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        """
+        :param obs: the agents' observations, shape (batch, n_agents, *agent_obs_shape)
+        :return: q-values, shape (batch, n_agents, n_actions)
+        """
+        batch_size = obs.shape[0]
+        obs = preprocess_obs(obs, self.observation_space, self.normalize_images)
+        if self.share_parameters:
+            features = self.extractors[0](obs.reshape(batch_size * self.n_agents, *obs.shape[2:]))
+            agent_ids = self.agent_ids.repeat(batch_size, 1)
+            q_values = self.heads[0](th.cat([features, agent_ids], dim=1)).view(batch_size, self.n_agents, -1)
+        else:
+            q_values = th.stack([head(extractor(obs[:, i])) for i, (extractor, head) in enumerate(zip(self.extractors, self.heads))], dim=1)
+        if self.missing_actions is not None:
+            q_values = q_values.masked_fill(self.missing_actions, -th.inf)
+        return q_values
+
+
+class TeamQNetwork(nn.Module):
+    """
+    Agent q-networks plus a mixer ``Q_tot = f(Q_1(o_1, a_1), ..., Q_n(o_n, a_n); s)``.
+
+    :param agents: the agents' q-networks
+    :param mixer: maps chosen agent values (batch, n_agents) and the state (batch, state_dim) to (batch, 1)
+    :param state_space: the global state space (images are divided by 255, then flattened)
+    :param normalize_images: divide image states by 255
+    """
+
+    def __init__(self, agents: AgentQNetworks, mixer: nn.Module, state_space: spaces.Box, normalize_images: bool) -> None:
+        super().__init__()
+        self.agents = agents
+        self.mixer = mixer
+        self.state_space = state_space
+        self.normalize_images = normalize_images
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        """Per-agent q-values, shape (batch, n_agents, n_actions)."""
+        return self.agents(obs)
+
+    def mix(self, agent_values: th.Tensor, state: th.Tensor) -> th.Tensor:
+        """The team value ``Q_tot`` (batch, 1) of the agents' chosen values (batch, n_agents) in ``state``."""
+        state = preprocess_obs(state, self.state_space, self.normalize_images)
+        return self.mixer(agent_values, state.flatten(start_dim=1))
+
+
+class TeamQPolicy(BasePolicy):
+    """
+    Policy of a value-decomposition team: the online and the target :class:`TeamQNetwork`.
+    Subclasses choose the mixer with ``mixer_class``; its options come in ``mixer_kwargs``.
+
+    :param observation_space: the joint adapter's ``Dict`` space with keys ``"obs"`` and ``"state"``
+    :param action_space: the joint ``MultiDiscrete`` action space
+    :param lr_schedule: learning rate schedule (could be constant)
+    :param net_arch: hidden layer sizes of each agent network after its features
+    :param activation_fn: activation function
+    :param features_extractor_class: feature extractor of one agent's observation
+        (``None``: the policy's default, ``FlattenExtractor`` for ``MlpPolicy``, :class:`SmallCNN` for ``CnnPolicy``)
+    :param features_extractor_kwargs: keyword arguments to pass to the features extractor
+    :param share_parameters: one agent network for all agents (agent id appended) or one network per agent
+    :param mixer_kwargs: keyword arguments of the mixer
+    :param normalize_images: whether to divide image observations and states by 255
+    :param optimizer_class: the optimizer to use, ``th.optim.Adam`` by default
+    :param optimizer_kwargs: additional keyword arguments, excluding the learning rate, to pass to the optimizer
+    """
+
+    mixer_class: type[nn.Module]
+    default_features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor
+    q_net: TeamQNetwork
+    q_net_target: TeamQNetwork
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.MultiDiscrete,
+        lr_schedule: Schedule,
+        net_arch: list[int] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        features_extractor_class: type[BaseFeaturesExtractor] | None = None,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        share_parameters: bool = True,
+        mixer_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        check_team_spaces(observation_space, action_space)
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor_class or self.default_features_extractor_class,
+            features_extractor_kwargs,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            normalize_images=normalize_images,
+        )
+        self.net_arch = [64, 64] if net_arch is None else net_arch
+        self.activation_fn = activation_fn
+        self.share_parameters = share_parameters
+        self.mixer_kwargs = {} if mixer_kwargs is None else mixer_kwargs
+        if optimizer_kwargs is None and optimizer_class is th.optim.Adam:
+            # The fused kernel updates all parameters at once: several times faster for small networks.
+            self.optimizer_kwargs = {"fused": True}
+        self._build(lr_schedule)
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.action_space.nvec)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        self.q_net = self.make_q_net()
+        self.q_net_target = copy.deepcopy(self.q_net)
+        self.q_net_target.train(False)
+        self.optimizer = self.optimizer_class(self.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def make_q_net(self) -> TeamQNetwork:
+        state_space = self.observation_space["state"]
+        agents = AgentQNetworks(
+            agent_observation_space(self.observation_space),
+            self.action_space.nvec,
+            self.features_extractor_class,
+            self.features_extractor_kwargs,
+            self.net_arch,
+            self.activation_fn,
+            self.share_parameters,
+            self.normalize_images,
+        )
+        mixer = self.mixer_class(n_agents=self.n_agents, state_dim=int(np.prod(state_space.shape)), **self.mixer_kwargs)
+        return TeamQNetwork(agents, mixer, state_space, self.normalize_images).to(self.device)
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic)
+
+    def _predict(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        return self.q_net(obs["obs"]).argmax(dim=2)
+
+    def set_training_mode(self, mode: bool) -> None:
+        # Called before every predict: walking the module tree only when the mode changes keeps acting cheap.
+        if mode != self.training:
+            self.q_net.train(mode)
+            self.training = mode
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                net_arch=self.net_arch,
+                activation_fn=self.activation_fn,
+                share_parameters=self.share_parameters,
+                mixer_kwargs=self.mixer_kwargs,
+                lr_schedule=self._dummy_schedule,
+                optimizer_class=self.optimizer_class,
+                optimizer_kwargs=self.optimizer_kwargs,
+                features_extractor_class=self.features_extractor_class,
+                features_extractor_kwargs=self.features_extractor_kwargs,
+            )
+        )
+        return data
+

@@ -1,0 +1,286 @@
+"""Off-policy learning of a team value that decomposes over agents: the part VDN and QMIX share."""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule, polyak_update
+from torch.nn import functional as F
+
+from sb3_nsr.common.policies import TeamQNetwork, TeamQPolicy, check_team_spaces
+
+SelfValueDecomposition = TypeVar("SelfValueDecomposition", bound="ValueDecomposition")
+
+LOSSES = {"mse": F.mse_loss, "huber": F.smooth_l1_loss}
+
+#: ``info`` key under which a wrapper reports the joint action actually executed (DESIGN.md contract 6).
+EXECUTED_ACTION_KEY = "executed_action"
+
+
+class ValueDecomposition(OffPolicyAlgorithm):
+    """
+    Q-learning of a team value ``Q_tot(s, a) = f(Q_1(o_1, a_1), ..., Q_n(o_n, a_n); s)`` from one team reward.
+    Each agent acts greedily on its own ``Q_i``; the mixer ``f`` (a sum for VDN, a monotonic network for
+    QMIX) is chosen by the policy. The learning loop is DQN's, on the joint adapter's ``Dict`` observation
+    and ``MultiDiscrete`` joint action.
+
+    :param policy: the policy model to use (``MlpPolicy``, ``CnnPolicy``, ...)
+    :param env: the environment to learn from (a :class:`wrappers.JointEnv`; if registered, can be str)
+    :param learning_rate: the learning rate, it can be a function of the current progress remaining (from 1 to 0)
+    :param buffer_size: size of the replay buffer, in joint transitions
+    :param learning_starts: how many steps of the model to collect transitions for before learning starts
+    :param batch_size: minibatch size for each gradient update, in joint transitions
+    :param tau: the soft update coefficient ("Polyak update", between 0 and 1), default 1 for hard update
+    :param gamma: the discount factor
+    :param train_freq: update the model every ``train_freq`` steps. Alternatively pass a tuple of frequency and
+        unit like ``(5, "step")`` or ``(2, "episode")``.
+    :param gradient_steps: how many gradient steps to do after each rollout (see ``train_freq``).
+        Set to ``-1`` means to do as many gradient steps as steps done in the environment during the rollout.
+    :param replay_buffer_class: replay buffer class to use; ``None`` selects SB3's ``DictReplayBuffer``
+    :param replay_buffer_kwargs: keyword arguments to pass to the replay buffer on creation
+    :param optimize_memory_usage: not available with ``Dict`` observations (SB3's ``DictReplayBuffer``)
+    :param target_update_interval: update the target network every ``target_update_interval`` environment steps
+    :param exploration_fraction: fraction of entire training period over which the exploration rate is reduced
+    :param exploration_initial_eps: initial value of random action probability
+    :param exploration_final_eps: final value of random action probability; each agent explores on its own
+    :param max_grad_norm: the maximum value for the gradient clipping
+    :param double_q: choose the next action with the online network and value it with the target network
+        (van Hasselt et al. 2016), as EPyMARL does
+    :param loss: ``"mse"`` (EPyMARL) or ``"huber"`` (SB3's DQN) between ``Q_tot`` and its TD target
+    :param stats_window_size: window size for the rollout logging, specifying the number of episodes to average
+        the reported success rate, mean episode length, and mean reward over
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments to be passed to the policy on creation (network sizes,
+        ``share_parameters``, ``mixer_kwargs``)
+    :param verbose: verbosity level: 0 for no output, 1 for info messages, 2 for debug messages
+    :param seed: seed for the pseudo random generators
+    :param device: device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {}
+    exploration_schedule: Schedule
+    q_net: TeamQNetwork
+    q_net_target: TeamQNetwork
+    policy: TeamQPolicy
+
+    def __init__(
+        self,
+        policy: str | type[TeamQPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 5e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 32,
+        tau: float = 1.0,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 4,
+        gradient_steps: int = 1,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        target_update_interval: int = 10000,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        max_grad_norm: float = 10,
+        double_q: bool = True,
+        loss: str = "mse",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if loss not in LOSSES:
+            raise ValueError(f"Unknown loss {loss!r}, expected one of {sorted(LOSSES)}")
+        if isinstance(policy, str):
+            # Resolved here because SB3 reserves the names "MlpPolicy"/"CnnPolicy" for non-Dict observations,
+            # while every team policy reads the joint adapter's Dict.
+            policy = self._get_policy_from_name(policy)
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            gamma,
+            train_freq,
+            gradient_steps,
+            action_noise=None,
+            replay_buffer_class=replay_buffer_class or DictReplayBuffer,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.MultiDiscrete,),
+            support_multi_env=True,
+        )
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.exploration_fraction = exploration_fraction
+        self.target_update_interval = target_update_interval
+        # Counts calls to env.step() to update the target network with several envs.
+        self._n_calls = 0
+        self.max_grad_norm = max_grad_norm
+        self.double_q = double_q
+        self.loss = loss
+        self.exploration_rate = 0.0
+
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        check_team_spaces(self.observation_space, self.action_space)
+        super()._setup_model()
+        self._create_aliases()
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps,
+            self.exploration_final_eps,
+            self.exploration_fraction,
+        )
+        if self.n_envs > self.target_update_interval:
+            warnings.warn(
+                "The number of environments used is greater than the target network "
+                f"update interval ({self.n_envs} > {self.target_update_interval}), "
+                "therefore the target network will be updated after each call to env.step() "
+                f"which corresponds to {self.n_envs} steps."
+            )
+
+    def _create_aliases(self) -> None:
+        self.q_net = self.policy.q_net
+        self.q_net_target = self.policy.q_net_target
+
+    def _on_step(self) -> None:
+        """Update the exploration rate and the target network; called after each ``env.step()``."""
+        self._n_calls += 1
+        if self._n_calls % max(self.target_update_interval // self.n_envs, 1) == 0:
+            polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), self.tau)
+        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+    @th.no_grad()
+    def td_target(self, rewards: th.Tensor, next_observations: dict[str, th.Tensor], dones: th.Tensor) -> th.Tensor:
+        """
+        The one-step target ``r + gamma * (1 - done) * Q_tot^-(s', argmax_a Q(o', a))`` for a batch.
+
+        ``dones`` must be true terminations only: SB3's replay buffer already clears it on time-limit
+        truncations (``handle_timeout_termination``), so a truncated episode is bootstrapped.
+
+        :return: tensor of shape (batch, 1)
+        """
+        next_agent_values = self.q_net_target(next_observations["obs"])
+        greedy_net_values = self.q_net(next_observations["obs"]) if self.double_q else next_agent_values
+        next_actions = greedy_net_values.argmax(dim=2, keepdim=True)
+        next_chosen = next_agent_values.gather(2, next_actions).squeeze(2)
+        next_team_value = self.q_net_target.mix(next_chosen, next_observations["state"])
+        return rewards + (1 - dones) * self.gamma * next_team_value
+
+    def team_value(self, observations: dict[str, th.Tensor], actions: th.Tensor) -> th.Tensor:
+        """``Q_tot(s, a)`` (batch, 1) of the joint actions (batch, n_agents) in a batch of observations."""
+        agent_values = self.q_net(observations["obs"])
+        chosen = agent_values.gather(2, actions.long().unsqueeze(2)).squeeze(2)
+        return self.q_net.mix(chosen, observations["state"])
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        loss_fn = LOSSES[self.loss]
+
+        losses = []
+        for _ in range(gradient_steps):
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones)
+            loss = loss_fn(self.team_value(replay_data.observations, replay_data.actions), target)
+            losses.append(loss.item())
+
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", np.mean(losses))
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Greedy joint action, with each agent independently taking a random action with probability
+        ``exploration_rate`` unless ``deterministic``.
+        """
+        if deterministic or self.exploration_rate == 0:
+            return self.policy.predict(observation, state, episode_start, deterministic)
+        nvec = self.action_space.nvec
+        vectorized = self.policy.is_vectorized_observation(observation)
+        shape = (observation["obs"].shape[0] if vectorized else 1, len(nvec))
+        explore = np.random.rand(*shape) < self.exploration_rate
+        random_actions = (np.random.rand(*shape) * nvec).astype(np.int64)
+        if explore.all():
+            actions = random_actions
+        else:
+            actions, state = self.policy.predict(observation, state, episode_start, deterministic)
+            actions = np.where(explore, random_actions, actions.reshape(shape))
+        return (actions if vectorized else actions[0]), state
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        # A wrapper that replaced the team's action (the NSR router, an expert-driven phase) reports the
+        # action it executed; the buffer must hold that one (DESIGN.md contract 6).
+        for i, info in enumerate(infos):
+            if EXECUTED_ACTION_KEY in info:
+                buffer_action[i] = info[EXECUTED_ACTION_KEY]
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def learn(
+        self: SelfValueDecomposition,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfValueDecomposition:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name or type(self).__name__,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "q_net", "q_net_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer"], []

@@ -1,0 +1,225 @@
+"""VDN and QMIX: mixers, TD target, executed actions, parameter sharing, SB3 semantics (save/load, vec envs,
+callbacks)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import sb3_nsr  # noqa: F401
+from sb3_nsr import QMIX, VDN
+from sb3_nsr.common.torch_layers import SmallCNN
+from sb3_nsr.envs import gridworld_v0, predator_prey_v0
+from sb3_nsr.qmix.policies import QMixer
+from sb3_nsr.vdn.policies import VDNMixer
+from wrappers import JointEnv
+
+ALGOS = [VDN, QMIX]
+SMALL = dict(learning_starts=50, buffer_size=2_000, batch_size=16, train_freq=4, target_update_interval=100)
+
+
+def grid_team(**kwargs) -> JointEnv:
+    return JointEnv(gridworld_v0.parallel_env(**kwargs))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("policy", ["MlpPolicy", "CnnPolicy"])
+def test_tiny_run(algo, policy):
+    model = algo(policy, "GridWorldMap1-v0", seed=0, **SMALL)
+    model.learn(300)
+    assert model.num_timesteps == 300
+    obs, _ = model.get_env().envs[0].reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (2,) and model.action_space.contains(action)
+
+
+def test_cnn_policy_uses_small_cnn():
+    model = VDN("CnnPolicy", "GridWorldMap1-v0", **SMALL)
+    assert all(isinstance(extractor, SmallCNN) for extractor in model.q_net.agents.extractors)
+
+
+def test_vdn_team_value_is_the_sum_of_chosen_agent_values():
+    model = VDN("MlpPolicy", grid_team(), **SMALL)
+    obs, _ = model.env.reset(), None
+    obs = {key: th.as_tensor(value) for key, value in obs.items()}
+    actions = th.tensor([[2, 4]])
+    agent_values = model.q_net(obs["obs"])
+    expected = agent_values[0, 0, 2] + agent_values[0, 1, 4]
+    assert th.allclose(model.team_value(obs, actions), expected.reshape(1, 1))
+    assert th.allclose(VDNMixer(3, 7)(th.tensor([[1.0, -2.0, 0.5]]), th.zeros(1, 7)), th.tensor([[-0.5]]))
+
+
+def test_qmix_is_monotonic_in_every_agent_value():
+    th.manual_seed(0)
+    mixer = QMixer(n_agents=3, state_dim=10, embed_dim=8, hypernet_embed_dim=16)
+    agent_values = th.randn(256, 3, requires_grad=True)
+    team_value = mixer(agent_values, th.randn(256, 10) * 3)
+    (gradient,) = th.autograd.grad(team_value.sum(), agent_values)
+    assert (gradient >= 0).all()
+    assert (gradient > 0).any()
+
+
+def test_qmix_bias_depends_on_the_state():
+    th.manual_seed(0)
+    mixer = QMixer(n_agents=2, state_dim=4)
+    zero_values = th.zeros(2, 2)
+    states = th.randn(2, 4)
+    values = mixer(zero_values, states)
+    assert not th.allclose(values[0], values[1])
+
+
+class TableQ(th.nn.Module):
+    """Agent q-values read from a table indexed by the first observation entry (the batch row id)."""
+
+    def __init__(self, table):
+        super().__init__()
+        self.table = th.as_tensor(table, dtype=th.float32)
+
+    def forward(self, obs):
+        return self.table[obs[:, 0, 0].long()]
+
+
+@pytest.mark.parametrize("double_q", [True, False])
+def test_td_target_against_a_hand_computed_batch(double_q):
+    model = VDN("MlpPolicy", make_vec_env(lambda: JointEnv(predator_prey_v0.parallel_env(num_adversaries=2))),
+                gamma=0.5, double_q=double_q, **SMALL)
+    # Two transitions; next-state q-values of two agents with three actions, online and target networks.
+    online = [[[1.0, 5.0, 0.0, 0, 0], [2.0, 0.0, 3.0, 0, 0]], [[0.0, 0.0, 9.0, 0, 0], [4.0, 1.0, 0.0, 0, 0]]]
+    target = [[[10.0, 20.0, 30.0, 0, 0], [1.0, 2.0, 3.0, 0, 0]], [[5.0, 6.0, 7.0, 0, 0], [8.0, 9.0, 1.0, 0, 0]]]
+    model.q_net.agents.forward = TableQ(online).forward
+    model.q_net_target.agents.forward = TableQ(target).forward
+    next_obs = {"obs": th.tensor([0.0, 1.0]).reshape(2, 1, 1).expand(2, 2, 1), "state": th.zeros(2, 20)}
+    rewards = th.tensor([[1.0], [-1.0]])
+    dones = th.tensor([[0.0], [1.0]])  # the second transition ends the episode: no bootstrap
+    # Double Q: online argmax (1, 2) for row 0 -> target values 20 + 3; without: target max 30 + 3.
+    next_value = 20.0 + 3.0 if double_q else 30.0 + 3.0
+    expected = th.tensor([[1.0 + 0.5 * next_value], [-1.0]])
+    assert th.allclose(model.td_target(rewards, next_obs, dones), expected)
+
+
+def test_truncation_is_bootstrapped_termination_is_not():
+    # Robot 1 alone, one step west of its goal, with a one-step limit: "East" terminates, "Stop" truncates.
+    env = DummyVecEnv([lambda: grid_team(robots=("robot_1",), max_steps=1)])
+    model = VDN("MlpPolicy", env, learning_starts=10**6, buffer_size=100)
+    goal_row, goal_col = gridworld_v0.parse_layout(gridworld_v0.MAPS["map1"]).goals["robot_1"]
+    for action in (gridworld_v0.EAST, gridworld_v0.STOP):
+        env.set_options({"positions": {"robot_1": (goal_row, goal_col - 1)}})
+        model._last_obs = env.reset()
+        new_obs, rewards, dones, infos = env.step(np.array([[action]]))
+        model._store_transition(model.replay_buffer, np.array([[action]]), new_obs, rewards, dones, infos)
+    buffer = model.replay_buffer
+    assert buffer.rewards[:2, 0].tolist() == [10.0, 0.0]
+    # What the learner bootstraps from: SB3's buffer samples ``dones * (1 - timeouts)``.
+    assert (buffer.dones[:2, 0] * (1 - buffer.timeouts[:2, 0])).tolist() == [1.0, 0.0]
+
+
+class ForcedAction(gym.Wrapper):
+    """Executes a fixed joint action whatever the team asks, and reports it (DESIGN.md contract 6)."""
+
+    def __init__(self, env, action):
+        super().__init__(env)
+        self.forced = np.asarray(action)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(self.forced)
+        info["executed_action"] = self.forced.copy()
+        return obs, reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_buffer_stores_the_executed_action(algo):
+    model = algo("MlpPolicy", ForcedAction(grid_team(), [4, 1]), **SMALL)
+    model.learn(200)
+    stored = model.replay_buffer.actions[: model.replay_buffer.size(), 0]
+    assert (stored == np.array([4, 1])).all()
+
+
+def test_parameter_counts_shared_versus_separate():
+    obs_dim, n_agents, hidden, n_actions = 4 * 7 * 11, 2, 32, 5
+    policy_kwargs = dict(net_arch=[hidden])
+    shared = VDN("MlpPolicy", grid_team(), policy_kwargs=dict(share_parameters=True, **policy_kwargs), **SMALL)
+    separate = VDN("MlpPolicy", grid_team(), policy_kwargs=dict(share_parameters=False, **policy_kwargs), **SMALL)
+    count = lambda model: sum(p.numel() for p in model.q_net.parameters())  # noqa: E731
+    assert count(shared) == (obs_dim + n_agents) * hidden + hidden + hidden * n_actions + n_actions
+    assert count(separate) == n_agents * (obs_dim * hidden + hidden + hidden * n_actions + n_actions)
+
+
+def test_qmix_mixer_options_from_policy_kwargs():
+    model = QMIX("MlpPolicy", grid_team(), policy_kwargs=dict(mixer_kwargs=dict(embed_dim=8, hypernet_layers=1)), **SMALL)
+    mixer = model.q_net.mixer
+    state_dim = 5 * 7 * 11
+    assert isinstance(mixer.hyper_w_1, th.nn.Linear) and mixer.hyper_w_1.weight.shape == (2 * 8, state_dim)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_save_load_reproduces_predict(algo, tmp_path):
+    model = algo("MlpPolicy", "GridWorldMap1-v0", seed=0, policy_kwargs=dict(share_parameters=False), **SMALL)
+    model.learn(300)
+    env = gym.make("GridWorldMap1-v0", random_starts=True)
+    observations = [env.reset(seed=seed)[0] for seed in range(20)]
+    before = [model.predict(obs, deterministic=True)[0] for obs in observations]
+    model.save(tmp_path / "team.zip")
+    loaded = algo.load(tmp_path / "team.zip", env=gym.make("GridWorldMap1-v0"))
+    after = [loaded.predict(obs, deterministic=True)[0] for obs in observations]
+    assert np.array_equal(before, after)
+    assert loaded.policy_kwargs["share_parameters"] is False
+    for p, q in zip(model.policy.parameters(), loaded.policy.parameters()):
+        assert th.equal(p, q)
+    loaded.learn(100)  # and it trains on
+
+
+def test_load_checks_spaces(tmp_path):
+    VDN("MlpPolicy", "GridWorldMap1-v0", **SMALL).save(tmp_path / "map1.zip")
+    with pytest.raises(ValueError, match="Observation spaces do not match"):
+        VDN.load(tmp_path / "map1.zip", env=gym.make("GridWorldMap2-v0"))
+
+
+def test_replay_buffer_round_trip(tmp_path):
+    model = QMIX("MlpPolicy", "GridWorldMap1-v0", **SMALL)
+    model.learn(200)
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    other = QMIX("MlpPolicy", "GridWorldMap1-v0", **SMALL)
+    other.load_replay_buffer(tmp_path / "buffer.pkl")
+    assert other.replay_buffer.size() == model.replay_buffer.size() == 200
+    assert np.array_equal(other.replay_buffer.observations["state"], model.replay_buffer.observations["state"])
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_four_envs(algo):
+    env = make_vec_env("GridWorldMap1-v0", n_envs=4, seed=0)
+    model = algo("MlpPolicy", env, **SMALL)
+    model.learn(400)
+    assert model.num_timesteps == 400
+    assert model.replay_buffer.size() == 100  # one row holds the 4 envs' transitions of one step
+    assert len(model.ep_info_buffer) == 0 or "r" in model.ep_info_buffer[0]
+
+
+def test_invalid_inputs():
+    with pytest.raises(ValueError, match="Unknown loss"):
+        VDN("MlpPolicy", grid_team(), loss="l3")
+    with pytest.raises(AssertionError, match="MultiDiscrete"):
+        VDN("MlpPolicy", "GridWorldMap1Robot1-v0")
+    with pytest.raises(ValueError, match="joint adapter"):
+        VDN("MlpPolicy", gym.wrappers.FlattenObservation(grid_team()))
+
+
+def test_sb3_logging_callbacks_and_evaluation(tmp_path):
+    model = QMIX("MlpPolicy", "PredatorPrey-v0", **SMALL)
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    eval_callback = EvalCallback(gym.make("PredatorPrey-v0"), eval_freq=200, n_eval_episodes=2,
+                                 log_path=str(tmp_path / "eval"), best_model_save_path=str(tmp_path / "best"))
+    checkpoint = CheckpointCallback(save_freq=200, save_path=str(tmp_path / "checkpoints"), name_prefix="qmix")
+    model.learn(400, callback=[eval_callback, checkpoint], log_interval=1, progress_bar=True)
+    assert (tmp_path / "eval" / "evaluations.npz").exists()
+    assert (tmp_path / "best" / "best_model.zip").exists()
+    assert (tmp_path / "checkpoints" / "qmix_400_steps.zip").exists()
+    header = (tmp_path / "log" / "progress.csv").read_text().splitlines()[0].split(",")
+    for key in ("rollout/ep_rew_mean", "rollout/exploration_rate", "train/loss", "time/fps"):
+        assert key in header
+    mean, std = evaluate_policy(model, gym.make("PredatorPrey-v0"), n_eval_episodes=2)
+    assert -50 <= mean <= 10 and std >= 0
