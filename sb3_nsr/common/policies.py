@@ -13,7 +13,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.preprocessing import preprocess_obs
+from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
@@ -78,7 +78,8 @@ class AgentQNetworks(nn.Module):
         self.n_agents = len(action_nvec)
         self.n_actions = int(max(action_nvec))
         self.share_parameters = share_parameters
-        self.normalize_images = normalize_images
+        # Decided once: this runs at every env step.
+        self.scale = 255.0 if normalize_images and is_image_space(observation_space) else 1.0
         n_networks = 1 if share_parameters else self.n_agents
         id_dim = self.n_agents if share_parameters else 0
         self.extractors = nn.ModuleList(
@@ -98,7 +99,7 @@ class AgentQNetworks(nn.Module):
         :return: q-values, shape (batch, n_agents, n_actions)
         """
         batch_size = obs.shape[0]
-        obs = preprocess_obs(obs, self.observation_space, self.normalize_images)
+        obs = obs.float() / self.scale
         if self.share_parameters:
             features = self.extractors[0](obs.reshape(batch_size * self.n_agents, *obs.shape[2:]))
             agent_ids = self.agent_ids.repeat(batch_size, 1)
@@ -116,7 +117,7 @@ class TeamQNetwork(nn.Module):
 
     :param agents: the agents' q-networks
     :param mixer: maps chosen agent values (batch, n_agents) and the state (batch, state_dim) to (batch, 1)
-    :param state_space: the global state space (images are divided by 255, then flattened)
+    :param state_space: the global state space (an image state is divided by 255; states are flattened)
     :param normalize_images: divide image states by 255
     """
 
@@ -124,8 +125,7 @@ class TeamQNetwork(nn.Module):
         super().__init__()
         self.agents = agents
         self.mixer = mixer
-        self.state_space = state_space
-        self.normalize_images = normalize_images
+        self.state_scale = 255.0 if normalize_images and is_image_space(state_space) else 1.0
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """Per-agent q-values, shape (batch, n_agents, n_actions)."""
@@ -133,8 +133,7 @@ class TeamQNetwork(nn.Module):
 
     def mix(self, agent_values: th.Tensor, state: th.Tensor) -> th.Tensor:
         """The team value ``Q_tot`` (batch, 1) of the agents' chosen values (batch, n_agents) in ``state``."""
-        state = preprocess_obs(state, self.state_space, self.normalize_images)
-        return self.mixer(agent_values, state.flatten(start_dim=1))
+        return self.mixer(agent_values, state.flatten(start_dim=1).float() / self.state_scale)
 
 
 class TeamQPolicy(BasePolicy):

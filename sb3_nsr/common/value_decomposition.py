@@ -231,19 +231,14 @@ class ValueDecomposition(OffPolicyAlgorithm):
         Greedy joint action, with each agent independently taking a random action with probability
         ``exploration_rate`` unless ``deterministic``.
         """
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
         if deterministic or self.exploration_rate == 0:
-            return self.policy.predict(observation, state, episode_start, deterministic)
-        nvec = self.action_space.nvec
-        vectorized = self.policy.is_vectorized_observation(observation)
-        shape = (observation["obs"].shape[0] if vectorized else 1, len(nvec))
-        explore = np.random.rand(*shape) < self.exploration_rate
-        random_actions = (np.random.rand(*shape) * nvec).astype(np.int64)
-        if explore.all():
-            actions = random_actions
-        else:
-            actions, state = self.policy.predict(observation, state, episode_start, deterministic)
-            actions = np.where(explore, random_actions, actions.reshape(shape))
-        return (actions if vectorized else actions[0]), state
+            return actions, state
+        explore = np.random.rand(*actions.shape) < self.exploration_rate
+        if explore.any():
+            random_actions = (np.random.rand(*actions.shape) * self.action_space.nvec).astype(actions.dtype)
+            actions = np.where(explore, random_actions, actions)
+        return actions, state
 
     def _store_transition(
         self,

@@ -47,12 +47,11 @@ class QMixer(nn.Module):
         self.state_value = nn.Sequential(nn.Linear(state_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, 1))
 
     def forward(self, agent_values: th.Tensor, state: th.Tensor) -> th.Tensor:
-        batch_size = agent_values.shape[0]
-        w_1 = self.hyper_w_1(state).abs().view(batch_size, self.n_agents, self.embed_dim)
-        b_1 = self.hyper_b_1(state).view(batch_size, 1, self.embed_dim)
-        hidden = F.elu(th.bmm(agent_values.view(batch_size, 1, self.n_agents), w_1) + b_1)
-        w_final = self.hyper_w_final(state).abs().view(batch_size, self.embed_dim, 1)
-        return (th.bmm(hidden, w_final)).view(batch_size, 1) + self.state_value(state)
+        # Products of a few agents by a few weights: broadcasting beats ``bmm`` on such tiny matrices.
+        w_1 = self.hyper_w_1(state).abs().view(-1, self.n_agents, self.embed_dim)
+        hidden = F.elu((agent_values.unsqueeze(2) * w_1).sum(dim=1) + self.hyper_b_1(state))
+        w_final = self.hyper_w_final(state).abs()
+        return (hidden * w_final).sum(dim=1, keepdim=True) + self.state_value(state)
 
 
 class QMIXPolicy(TeamQPolicy):

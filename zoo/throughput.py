@@ -1,0 +1,106 @@
+"""Training throughput of the team learners, beside SB3's DQN, with where the time goes.
+
+    python -m zoo.throughput [--steps 20000]
+
+Two tables, Markdown, one torch thread, one process (the ones in ``BENCHMARKS.md``):
+
+1. env steps per second, learning included, of VDN and QMIX on ``GridWorldMap1-v0`` and ``PredatorPrey-v0``
+   beside SB3's ``DQN`` on the matching source task, all with the same network (MLP 64-64), batch size
+   (32), train frequency (every 4 steps) and optimizer (Adam, fused), measured in one run;
+2. QMIX on ``PredatorPrey-v0`` at the reference implementation's sampling rate of 32 sampled transitions per
+   env step (``train_freq=25, batch_size=800``), against the task's own random-action step rate, with the
+   time split into acting, env, updates and the rest of SB3's loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from collections import defaultdict
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import DQN
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_nsr import QMIX, VDN
+
+PAIRS = {"GridWorldMap1-v0": "GridWorldMap1Robot1-v0", "PredatorPrey-v0": "PredatorPreySingle-v0"}
+
+
+def timed(totals: dict[str, float], key: str, method):
+    """Wrap ``method`` so that the seconds spent inside it add up in ``totals[key]``."""
+
+    @functools.wraps(method)
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return method(*args, **kwargs)
+        finally:
+            totals[key] += time.perf_counter() - start
+
+    return wrapper
+
+
+def train_and_time(algo, env_id: str, n_steps: int, **kwargs) -> tuple[float, dict[str, float]]:
+    """Steps per second of ``algo`` learning ``n_steps`` on ``env_id``, and the seconds spent per part."""
+    totals: dict[str, float] = defaultdict(float)
+    model = algo("MlpPolicy", make_vec_env(env_id, n_envs=1, seed=0), seed=0, **kwargs)
+    model.train = timed(totals, "updates", model.train)
+    model._sample_action = timed(totals, "acting", model._sample_action)
+    model.env.step_wait = timed(totals, "env", model.env.step_wait)
+    start = time.perf_counter()
+    model.learn(n_steps)
+    totals["total"] = time.perf_counter() - start
+    return n_steps / totals["total"], dict(totals)
+
+
+def random_steps_per_second(env_id: str, n_steps: int) -> float:
+    env = make_vec_env(env_id, n_envs=1, seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample()[None] for _ in range(n_steps)]
+    env.reset()
+    start = time.perf_counter()
+    for action in actions:
+        env.step(action)
+    return n_steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+
+    common = dict(learning_starts=1_000, batch_size=32, train_freq=4, policy_kwargs=dict(net_arch=[64, 64]))
+    print(f"Training throughput, {args.steps} env steps each, 1 torch thread, n_envs=1 "
+          f"(MLP 64-64, batch 32, train_freq 4, learning_starts 1000)\n")
+    print("| team task | VDN steps/s | QMIX steps/s | DQN steps/s (source task) | VDN / DQN | QMIX / DQN |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for team_id, source_id in PAIRS.items():
+        vdn, _ = train_and_time(VDN, team_id, args.steps, **common)
+        qmix, _ = train_and_time(QMIX, team_id, args.steps, **common)
+        # The team policies default to Adam's fused kernel; DQN gets the same optimizer for a fair comparison.
+        dqn_kwargs = {**common, "policy_kwargs": {**common["policy_kwargs"], "optimizer_kwargs": {"fused": True}}}
+        dqn, _ = train_and_time(DQN, source_id, args.steps, **dqn_kwargs)
+        print(f"| `{team_id}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{source_id}`) | {vdn / dqn:.2f} | {qmix / dqn:.2f} |")
+
+    env_id = "PredatorPrey-v0"
+    random_rate = random_steps_per_second(env_id, args.steps)
+    rate, parts = train_and_time(
+        QMIX, env_id, args.steps, learning_starts=1_000, batch_size=800, train_freq=25,
+        policy_kwargs=dict(net_arch=[64, 64]),
+    )
+    rest = parts["total"] - parts["updates"] - parts["acting"] - parts["env"]
+    print(f"\nQMIX on `{env_id}` at 32 sampled transitions per env step (train_freq 25, batch 800):\n")
+    print("| random-action env steps/s | QMIX training steps/s | ratio | acting | env | updates | rest of SB3's loop |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    share = {key: 100 * parts[key] / parts["total"] for key in ("acting", "env", "updates")}
+    print(f"| {random_rate:,.0f} | {rate:,.0f} | {rate / random_rate:.2f} | {share['acting']:.0f}% | "
+          f"{share['env']:.0f}% | {share['updates']:.0f}% | {100 * rest / parts['total']:.0f}% |")
+
+
+if __name__ == "__main__":
+    main()
