@@ -1,0 +1,282 @@
+"""The zoo's commands, run as the user runs them (subprocesses, like rl-baselines3-zoo's tests/test_train.py),
+in temporary log folders, with budgets of a few hundred steps."""
+
+import hashlib
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+from optuna.storages import JournalStorage
+from optuna.storages.journal import JournalFileBackend
+from optuna.trial import TrialState
+from PIL import Image, ImageSequence
+from stable_baselines3 import DQN
+
+import sb3_nsr  # noqa: F401
+from sb3_nsr import QMIX, VDN
+from zoo import hyperparams as hp
+from zoo import registry
+from zoo.exp_manager import ExperimentManager
+from zoo.train import get_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+CLASSES = {"dqn": DQN, "vdn": VDN, "qmix": QMIX}
+# Small budgets: learning starts early, a small buffer, one env unless said otherwise.
+SMALL = ["-params", "n_envs:1", "learning_starts:50", "buffer_size:1000"]
+
+
+def zoo(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def train(*args, timeout=120):
+    return zoo("zoo.train", "-v", "0", *args, timeout=timeout)
+
+
+def snapshot(folder: Path) -> dict[str, str]:
+    """Every file under ``folder`` with the hash of its contents."""
+    return {str(p.relative_to(folder)): hashlib.md5(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """One VDN run on GridWorldMap1-v0 with evaluations and checkpoints: the model enjoy and the bad -i use."""
+    log = tmp_path_factory.mktemp("trained")
+    result = train("--algo", "vdn", "--env", "GridWorldMap1-v0", "-f", log, "-n", 300, "--seed", 0, "--eval-freq", 100,
+                   "--eval-episodes", 1, "--save-freq", 100, *SMALL)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return log, log / "vdn" / "GridWorldMap1-v0_1"
+
+
+# ------------------------------------------------------------------------------------------------ train + layout
+@pytest.mark.parametrize(
+    "algo, env_id, n_envs",
+    [("dqn", "GridWorldMap1Robot1-v0", 2), ("vdn", "GridWorldMap1-v0", 2), ("qmix", "GridWorldMap1-v0", 2)]
+    + [(algo, env_id, 1) for algo in ("vdn", "qmix") for env_id in ("GridWorldMap2-v0", "PredatorPrey-v0", "PacMan-v0")],
+)
+def test_train_log_layout(tmp_path, algo, env_id, n_envs):
+    vec_env = "subproc" if n_envs > 1 and algo != "dqn" else "dummy"
+    result = train("--algo", algo, "--env", env_id, "-f", tmp_path, "-n", 300, "--seed", 1, "--eval-freq", 100,
+                   "--eval-episodes", 1, "--save-freq", 100, "--save-replay-buffer", "--vec-env", vec_env,
+                   *SMALL[:1], f"n_envs:{n_envs}", *SMALL[2:])  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    run = tmp_path / algo / f"{env_id}_1"
+    files = {p.name for p in run.iterdir()}
+    expected = {f"{env_id}.zip", "best_model.zip", "evaluations.npz", "command.txt", "replay_buffer.pkl", env_id}
+    expected |= {f"{i}.monitor.csv" for i in range(n_envs)}
+    expected |= {f"rl_model_{n}_steps.zip" for n in (100, 200, 300)}
+    expected |= {f"rl_model_replay_buffer_{n}_steps.pkl" for n in (100, 200, 300)}
+    assert expected <= files, expected - files
+    assert {p.name for p in (run / env_id).iterdir()} == {"config.yml", "args.yml"}
+    config = yaml.safe_load((run / env_id / "config.yml").read_text())
+    assert config["n_envs"] == n_envs and config["learning_starts"] == 50 and config["n_timesteps"] == 300
+    assert config["policy"] == "MlpPolicy" and isinstance(config["policy_kwargs"], str)
+    args = yaml.safe_load((run / env_id / "args.yml").read_text())
+    assert args["algo"] == algo and args["env"] == env_id and args["seed"] == 1 and args["hyperparams"]["n_envs"] == n_envs
+    command = (run / "command.txt").read_text()
+    assert "zoo.train" in command and "--save-replay-buffer" in command and f"n_envs:{n_envs}" in command
+    model = CLASSES[algo].load(run / f"{env_id}.zip")
+    assert model.num_timesteps == 300 and model.learning_starts == 50
+
+
+def test_runs_never_overwrite(trained):
+    log, first = trained
+    before = snapshot(log)
+    result = train("--algo", "vdn", "--env", "GridWorldMap1-v0", "-f", log, "-n", 100, "--eval-freq", -1, *SMALL)
+    assert result.returncode == 0, result.stderr
+    assert (log / "vdn" / "GridWorldMap1-v0_2" / "GridWorldMap1-v0.zip").is_file()
+    after = snapshot(log)
+    assert {k: v for k, v in after.items() if k in before} == before
+
+
+def test_conf_file_schedule_mapping_and_wrapper(tmp_path):
+    """-conf with a lin_ schedule, policy_kwargs as a yaml mapping, an env_wrapper with kwargs and env_kwargs."""
+    conf = tmp_path / "conf.yml"
+    conf.write_text(
+        "default:\n  n_envs: 1\n  n_timesteps: 200\n  policy: MlpPolicy\n  learning_rate: lin_1.0e-3\n"
+        "  learning_starts: 50\n  buffer_size: 500\n  policy_kwargs:\n    net_arch: [16]\n"
+        "  env_wrapper:\n    - gymnasium.wrappers.FrameStackObservation: {stack_size: 2}\n"
+        "  env_kwargs: {num_obstacles: 1}\n"
+    )
+    result = train("--algo", "dqn", "--env", "PredatorPreySingle-v0", "-f", tmp_path / "logs", "-conf", conf, "--eval-freq", -1)
+    assert result.returncode == 0, result.stderr
+    run = tmp_path / "logs" / "dqn" / "PredatorPreySingle-v0_1"
+    model = DQN.load(run / "PredatorPreySingle-v0.zip")
+    assert model.policy.net_arch == [16] and model.num_timesteps == 200
+    assert model.lr_schedule(0.5) == pytest.approx(5e-4)
+    assert model.observation_space.shape == (2, 10)  # one obstacle fewer (env_kwargs), two frames (the wrapper)
+    config = yaml.safe_load((run / "PredatorPreySingle-v0" / "config.yml").read_text())
+    assert config["learning_rate"] == "lin_1.0e-3" and config["env_kwargs"] == {"num_obstacles": 1}
+
+
+# ------------------------------------------------------------------------------------------------ resume
+def test_resume_after_sigkill(tmp_path):
+    n_timesteps = 2000
+    common = ["--algo", "vdn", "--env", "GridWorldMap1-v0", "-f", tmp_path, "-n", n_timesteps, "--eval-freq", -1,
+              "--save-freq", 200, "--save-replay-buffer", "-params", "n_envs:1", "learning_starts:50", "buffer_size:5000"]  # fmt: skip
+    process = subprocess.Popen([sys.executable, "-m", "zoo.train", "-v", "0", *map(str, common)], cwd=ROOT,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    run = tmp_path / "vdn" / "GridWorldMap1-v0_1"
+    deadline = time.time() + 90
+    while len(list(run.glob("rl_model_*_steps.zip"))) < 2:
+        assert process.poll() is None, f"training ended before it could be killed: {process.stderr.read()}"
+        assert time.time() < deadline, "no checkpoints"
+        time.sleep(0.02)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert process.returncode == -signal.SIGKILL
+    assert not (run / "GridWorldMap1-v0.zip").exists()
+    # The checkpoint before the latest one: its replay buffer was surely written in full.
+    steps = sorted(int(p.name.split("_")[2]) for p in run.glob("rl_model_*_steps.zip"))
+    checkpoint = steps[-2]
+    before = snapshot(tmp_path)
+
+    result = train(*common, "-i", run / f"rl_model_{checkpoint}_steps.zip", timeout=180)
+    assert result.returncode == 0, result.stderr
+    resumed = tmp_path / "vdn" / "GridWorldMap1-v0_2"
+    model = VDN.load(resumed / "GridWorldMap1-v0.zip")
+    assert model.num_timesteps == n_timesteps
+    model.load_replay_buffer(resumed / "replay_buffer.pkl")
+    # The checkpoint's transitions, then the rest: SB3's CheckpointCallback runs between env.step() and storing
+    # that step's transition, so a checkpoint at step N holds N - 1 of them.
+    assert model.replay_buffer.size() == n_timesteps - 1
+    after = snapshot(tmp_path)
+    assert {k: v for k, v in after.items() if k in before} == before  # nothing written before was touched
+    assert "-i" in (resumed / "command.txt").read_text()
+
+
+# ------------------------------------------------------------------------------------------------ enjoy
+def test_enjoy(trained, tmp_path):
+    log, run = trained
+    result = zoo("zoo.enjoy", "--algo", "vdn", "--env", "GridWorldMap1-v0", "-f", log, "-n", 120, "--no-render")
+    assert result.returncode == 0, result.stderr
+    episodes = [line for line in result.stdout.splitlines() if line.startswith("Episode ")]
+    assert len(episodes) == 2 and "return" in episodes[0] and "length 50" in episodes[0]
+    assert "2 episodes: mean return" in result.stdout
+
+    gif = tmp_path / "out.gif"
+    result = zoo("zoo.enjoy", "--algo", "vdn", "--env", "GridWorldMap1-v0", "-f", log, "--exp-id", 1, "--load-best",
+                 "-n", 60, "--gif", gif, "--seed", 3)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "best_model.zip" in result.stdout
+    assert "Wrote 62 frames" in result.stdout  # first reset, 60 steps, one more reset
+    with Image.open(gif) as image:
+        # Pillow merges identical consecutive frames into one longer frame: count time, at the env's 4 fps.
+        assert image.size == (176, 112)
+        assert sum(frame.info["duration"] for frame in ImageSequence.Iterator(image)) == 62 * 250
+
+    result = zoo("zoo.enjoy", "--algo", "vdn", "--env", "GridWorldMap1-v0", "-f", log, "--exp-id", 1,
+                 "--load-checkpoint", 200, "-n", 50, "--no-render")  # fmt: skip
+    assert result.returncode == 0 and "rl_model_200_steps.zip" in result.stdout
+
+    for args, message in [(["--exp-id", 9], "no run GridWorldMap1-v0_9"), (["--load-checkpoint", 7], "rl_model_7_steps.zip")]:
+        result = zoo("zoo.enjoy", "--algo", "vdn", "--env", "GridWorldMap1-v0", "-f", log, *args)
+        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
+
+
+# ------------------------------------------------------------------------------------------------ optuna
+def test_optimize_two_workers_one_journal(tmp_path):
+    args = ["--algo", "qmix", "--env", "GridWorldMap1-v0", "-f", tmp_path, "-optimize", "--n-trials", 2, "-n", 200,
+            "--n-evaluations", 2, "--eval-episodes", 1, "--n-startup-trials", 1, "--study-name", "s", *SMALL]  # fmt: skip
+    workers = [
+        subprocess.Popen([sys.executable, "-m", "zoo.train", *map(str, args), "--seed", seed], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+        for seed in ("1", "2")
+    ]
+    outputs = [worker.communicate(timeout=180) for worker in workers]
+    assert [worker.returncode for worker in workers] == [0, 0], [err for _, err in outputs]
+    report = tmp_path / "qmix" / "report_GridWorldMap1-v0_s"
+    storage = JournalStorage(JournalFileBackend(str(report / "study.journal")))
+    study = optuna.load_study(study_name="s", storage=storage)
+    assert len(study.trials) == 4 and all(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in study.trials)
+    assert {"report.csv", "optimization_history.png"} <= {p.name for p in report.iterdir()}
+    assert len((report / "report.csv").read_text().splitlines()) == 1 + 4
+
+    # The printed best entry is a yaml entry that zoo.train accepts as it is.
+    stdout = next(out for out, _ in outputs if "Best hyperparameters" in out)
+    entry = yaml.safe_load(stdout.split("Best hyperparameters, for hyperparams/qmix.yml:")[1].split("Report written")[0])
+    best = entry["GridWorldMap1-v0"]
+    assert hp.parse_policy_kwargs(best["policy_kwargs"])["mixer_kwargs"]["embed_dim"] in (16, 32, 64)
+    hp.preprocess(best, QMIX, "qmix", "printed entry")
+
+    # A third worker with --max-total-trials stops at that total (here, after one more trial).
+    result = train(*args, "--n-trials", 5, "--max-total-trials", 5)
+    assert result.returncode == 0, result.stderr
+    assert len(optuna.load_study(study_name="s", storage=storage).trials) == 5
+
+
+def test_failed_and_nan_trials_are_pruned(tmp_path):
+    """A registered algorithm (register_algo, no CLI change) whose sampler breaks trials in every way."""
+
+    def breaking_sampler(trial):
+        return [{"learning_rate": math.nan}, {"batch_size": "x"}, {"loss": "nope"}, {"policy_kwargs": {"net_arch": [8]}}][trial.number]
+
+    registry.register_algo("vdn_breaking", VDN, breaking_sampler)
+    try:
+        args = get_parser().parse_args(
+            ["--algo", "vdn_breaking", "--env", "GridWorldMap1-v0", "-conf", str(hp.HYPERPARAMS_DIR / "vdn.yml"),
+             "-f", str(tmp_path), "-optimize", "--storage", "memory", "--n-trials", "4", "-n", "200",
+             "--n-evaluations", "2", "--eval-episodes", "1", "--pruner", "none", "-v", "0", *SMALL]  # fmt: skip
+        )
+        manager = ExperimentManager(args)
+        manager.setup()
+        study = manager.optimize()
+    finally:
+        registry.ALGOS.pop("vdn_breaking")
+    assert [t.state for t in study.trials] == [TrialState.PRUNED] * 3 + [TrialState.COMPLETE]
+    assert (tmp_path / "vdn_breaking" / "report_GridWorldMap1-v0_vdn_breaking_GridWorldMap1-v0" / "report.csv").is_file()
+
+
+# ------------------------------------------------------------------------------------------------ bad input
+@pytest.fixture(scope="module")
+def bad_files(trained, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("bad")
+    (folder / "bad.yml").write_text("default:\n  gamma: [0.9\n")
+    (folder / "notes.txt").write_text("not a zip")
+    shutil.copy(trained[1] / "GridWorldMap1-v0.zip", folder / "truncated.zip")
+    data = (folder / "truncated.zip").read_bytes()
+    (folder / "truncated.zip").write_bytes(data[: len(data) // 2])
+    with zipfile.ZipFile(folder / "other.zip", "w") as z:
+        z.writestr("hello.txt", "a zip, not a model")
+    return folder
+
+
+BAD_INPUTS = [
+    (["--algo", "foo", "--env", "GridWorldMap1-v0"], "unknown algo 'foo' (known: dqn, qmix, vdn"),
+    (["--algo", "vdn", "--env", "Nope-v0"], "unknown env 'Nope-v0'"),
+    (["--algo", "vdn", "--env", "GridWorldMap1Robot1-v0"], "vdn cannot take GridWorldMap1Robot1-v0"),
+    (["--algo", "dqn", "--env", "GridWorldMap1-v0"], "dqn cannot take GridWorldMap1-v0"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-params", "foo:1"], "unknown hyperparameter 'foo'"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-params", "batch_size:abc"], "batch_size='abc'"),
+    (["--algo", "qmix", "--env", "GridWorldMap1-v0", "-params", "policy_kwargs:dict(activation_fn=os.system)"], "os.system"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "--env-kwargs", "bogus:1"], "bogus"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-conf", "{bad}/bad.yml"], "malformed yaml"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-i", "{bad}/missing.zip"], "not found"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-i", "{bad}/notes.txt"], "not a model zip file"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-i", "{bad}/truncated.zip"], "not a model zip file"),
+    (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-i", "{bad}/other.zip"], "cannot load"),
+    (["--algo", "vdn", "--env", "GridWorldMap2-v0", "-i", "{run}/GridWorldMap1-v0.zip"], "Observation spaces do not match"),
+    (["--algo", "qmix", "--env", "GridWorldMap1-v0", "-i", "{run}/GridWorldMap1-v0.zip"], "not a qmix model"),
+]
+
+
+@pytest.mark.parametrize("args, message", BAD_INPUTS, ids=[m for _, m in BAD_INPUTS])
+def test_bad_input(trained, bad_files, args, message):
+    log, run = trained
+    args = [a.format(bad=bad_files, run=run) for a in args]
+    before = snapshot(log)
+    result = train(*args, "-f", log, "-n", 100)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and message in errors[0], result.stderr
+    assert snapshot(log) == before  # no new folder, nothing overwritten

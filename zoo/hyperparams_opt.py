@@ -1,0 +1,45 @@
+"""Optuna samplers: ``trial -> hyperparameters`` in yaml form (``policy_kwargs`` as a mapping, merged into the
+entry's own ``policy_kwargs`` by the objective), so the best trial prints as a ready-to-paste yaml entry."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import optuna
+
+NET_ARCHS = {"tiny": [64], "small": [64, 64], "medium": [128, 128], "big": [256, 256]}
+
+
+def sample_dqn_params(trial: optuna.Trial) -> dict[str, Any]:
+    """DQN's search space (the zoo's, trimmed): the same for the team learners, which are DQN-like."""
+    net_arch = trial.suggest_categorical("net_arch", list(NET_ARCHS))
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 1e-2, log=True),
+        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.98, 0.99, 0.995]),
+        "buffer_size": trial.suggest_categorical("buffer_size", [10_000, 50_000, 100_000, 1_000_000]),
+        "batch_size": trial.suggest_categorical("batch_size", [16, 32, 64, 128, 256]),
+        "target_update_interval": trial.suggest_categorical("target_update_interval", [100, 500, 1000, 5000]),
+        "exploration_fraction": trial.suggest_float("exploration_fraction", 0.05, 0.5),
+        "exploration_final_eps": trial.suggest_float("exploration_final_eps", 0.0, 0.2),
+        "train_freq": trial.suggest_categorical("train_freq", [1, 4, 8, 16]),
+        "policy_kwargs": {"net_arch": NET_ARCHS[net_arch]},
+    }
+
+
+def sample_vdn_params(trial: optuna.Trial) -> dict[str, Any]:
+    return sample_dqn_params(trial)
+
+
+def sample_qmix_params(trial: optuna.Trial) -> dict[str, Any]:
+    """VDN's space plus the mixer's width (``policy_kwargs.mixer_kwargs.embed_dim``)."""
+    params = sample_dqn_params(trial)
+    params["policy_kwargs"]["mixer_kwargs"] = {"embed_dim": trial.suggest_categorical("embed_dim", [16, 32, 64])}
+    return params
+
+
+def merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    """``base`` updated with ``update``, nested mappings merged (``policy_kwargs.mixer_kwargs``)."""
+    out = dict(base)
+    for key, value in update.items():
+        out[key] = merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out

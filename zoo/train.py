@@ -1,0 +1,103 @@
+"""Train (or tune with Optuna) an algorithm of the registry on one of our envs, the rl-baselines3-zoo way.
+
+    python -m zoo.train --algo vdn --env GridWorldMap1-v0 -n 50000 --eval-freq 5000
+    python -m zoo.train --algo qmix --env GridWorldMap1-v0 -optimize --n-trials 20 -n 20000
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Any, NoReturn
+
+from zoo.hyperparams import UsageError, parse_cli_value
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (``error: ...``, exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"error: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+class StoreDict(argparse.Action):
+    """``k:v k2:v2`` -> ``{k: v, k2: v2}``; values read as Python literals where they are, as text otherwise."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option_string: str | None = None) -> None:
+        out = {}
+        for item in values:
+            key, sep, value = item.partition(":")
+            if not sep or not key:
+                parser.error(f"argument {option_string}: expected key:value, got {item!r}")
+            out[key] = parse_cli_value(value)
+        setattr(namespace, self.dest, out)
+
+
+def get_parser() -> argparse.ArgumentParser:
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add = parser.add_argument
+    add("--algo", required=True, help="algorithm of zoo.registry.ALGOS (dqn, vdn, qmix, ...)")
+    add("--env", required=True, help="environment id (team ids for vdn/qmix, source ids for dqn)")
+    add("-n", "--n-timesteps", type=int, default=-1, help="overrides n_timesteps of the yaml entry")
+    add("-f", "--log-folder", default="logs", help="log folder")
+    add("--seed", type=int, default=-1, help="random seed (-1: drawn at random)")
+    add("--eval-freq", type=int, default=25000, help="evaluate every n steps (-1: never)")
+    add("--eval-episodes", type=int, default=5, help="episodes per evaluation")
+    add("--n-eval-envs", type=int, default=1, help="number of envs for evaluation")
+    add("--save-freq", type=int, default=-1, help="save a checkpoint every n steps (-1: never)")
+    add("--save-replay-buffer", action="store_true", default=False, help="save the replay buffer too")
+    add("-i", "--trained-agent", default="", help="model zip to continue training from")
+    add("--vec-env", choices=["dummy", "subproc"], default="dummy", help="VecEnv type")
+    add("--device", default="auto", help="PyTorch device (cpu, cuda, auto)")
+    add("--num-threads", type=int, default=1, help="torch threads per process")
+    add("-P", "--progress", action="store_true", default=False, help="show a progress bar (tqdm and rich)")
+    add("-tb", "--tensorboard-log", default="", help="tensorboard log dir")
+    add("-params", "--hyperparams", nargs="+", action=StoreDict, help="override hyperparameters (k:v ...)")
+    add("--env-kwargs", nargs="+", action=StoreDict, help="keyword arguments of gym.make (k:v ...)")
+    add("-conf", "--conf-file", default=None, help="yaml file instead of hyperparams/<algo>.yml")
+    add("--gym-packages", nargs="+", default=[], help="modules to import first (that register envs or algos)")
+    add("-optimize", "--optimize-hyperparameters", action="store_true", default=False, help="tune with Optuna")
+    add("--n-trials", type=int, default=500, help="Optuna trials of this worker")
+    add("--max-total-trials", type=int, default=None, help="stop when the study holds this many trials (all workers)")
+    add("--n-jobs", type=int, default=1, help="parallel trials in this process (threads)")
+    add("--sampler", choices=["random", "tpe"], default="tpe", help="Optuna sampler")
+    add("--pruner", choices=["median", "halving", "none"], default="median", help="Optuna pruner")
+    add("--n-startup-trials", type=int, default=10, help="trials before the sampler and pruner start working")
+    add("--n-evaluations", type=int, default=20, help="evaluations per trial (reported to the pruner)")
+    add("--storage", default=None, help="Optuna storage: a URL (sqlite:///, postgresql://), a .journal file or 'memory'")
+    add("--study-name", default=None, help="study name (default <algo>_<env>)")
+    add("-v", "--verbose", type=int, default=1, help="verbosity (0: none, 1: training info)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = get_parser().parse_args(argv)
+    import torch as th
+
+    th.set_num_threads(args.num_threads)
+    try:
+        for module in args.gym_packages:
+            try:
+                importlib.import_module(module)
+            except ImportError as exc:
+                raise UsageError(f"cannot import --gym-packages module {module!r}: {exc}") from None
+        from zoo.exp_manager import ExperimentManager
+
+        if args.n_evaluations < 1 or args.n_eval_envs < 1 or args.eval_episodes < 1:
+            raise UsageError("--n-evaluations, --n-eval-envs and --eval-episodes must be at least 1")
+        manager = ExperimentManager(args)
+        manager.setup()
+        if args.optimize_hyperparameters:
+            manager.optimize()
+        else:
+            manager.train()
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
