@@ -1,5 +1,6 @@
-"""Small real learning runs: VDN and QMIX solve the doorway grid world; QMIX beats a random team at
-predator-prey. Budgets are stated here and in BENCHMARKS.md; each run takes about a minute on one core."""
+"""Small real learning runs with the shipped hyperparameters (``hyperparams/<algo>.yml``), within their
+``n_timesteps``: VDN and QMIX solve the doorway grid world; QMIX beats a random team at predator-prey.
+Budgets and results are in BENCHMARKS.md; each run takes one to two minutes on one core."""
 
 import gymnasium as gym
 import numpy as np
@@ -10,22 +11,18 @@ from stable_baselines3.common.monitor import Monitor
 
 import sb3_nsr  # noqa: F401
 from sb3_nsr import QMIX, VDN
+from zoo.hyperparams import shipped_arguments
 
-# Two heterogeneous robots: separate networks. gamma 0.9 keeps the gap between a step towards the goal and a
-# step away well above the q-network's error (at 0.99 it is about 1% of the value and greedy paths wander).
-GRID_HYPERPARAMS = dict(
-    learning_rate=1e-3,
-    gamma=0.9,
-    buffer_size=100_000,
-    learning_starts=1_000,
-    batch_size=64,
-    train_freq=1,
-    target_update_interval=500,
-    exploration_fraction=0.3,
-    policy_kwargs=dict(net_arch=[64], share_parameters=False),
-)
-GRID_BUDGET = 200_000  # env steps, 4 envs
 OPTIMAL_GRID_RETURN = 20.0  # both robots at their goals (+10 each), no collision
+# CI runs seed 0; the other seeds are the same check run by hand (``pytest -m slow``), results in BENCHMARKS.md.
+SEEDS = [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)]
+
+
+def shipped_model(algo, env_id, seed):
+    """A model with the shipped hyperparameters of ``hyperparams/<algo>.yml``, and its step budget."""
+    settings, hyperparams = shipped_arguments(algo.__name__.lower(), algo, env_id)
+    env = make_vec_env(env_id, n_envs=settings["n_envs"], seed=seed)
+    return algo(settings["policy"], env, seed=seed, **hyperparams), settings["n_timesteps"]
 
 
 def greedy_episode(model, env, seed=0):
@@ -40,28 +37,20 @@ def greedy_episode(model, env, seed=0):
     return episode_return, terminated, collided
 
 
-# CI runs seed 0; the other seeds are the same check run by hand (``pytest -m slow``), results in BENCHMARKS.md.
-SEEDS = [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)]
-
-
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("algo", [VDN, QMIX])
 def test_solves_the_doorway_grid_world(algo, seed):
-    env = make_vec_env("GridWorldMap1-v0", n_envs=4, seed=seed)
+    model, budget = shipped_model(algo, "GridWorldMap1-v0", seed)
     solved = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_GRID_RETURN - 0.1)
     # The task and the greedy policy are deterministic: one evaluation episode is the whole story.
     evaluation = EvalCallback(Monitor(gym.make("GridWorldMap1-v0")), callback_on_new_best=solved,
                               eval_freq=1_000, n_eval_episodes=1, verbose=0)
-    model = algo("MlpPolicy", env, seed=seed, **GRID_HYPERPARAMS)
-    model.learn(GRID_BUDGET, callback=evaluation)
+    model.learn(budget, callback=evaluation)
     print(f"{algo.__name__} seed {seed}: solved after {model.num_timesteps} steps")
 
     episode_return, both_at_goals, collided = greedy_episode(model, gym.make("GridWorldMap1-v0"))
     assert both_at_goals and not collided and episode_return == OPTIMAL_GRID_RETURN
-    assert model.num_timesteps < GRID_BUDGET
-
-
-PREDATOR_PREY_BUDGET = 150_000
+    assert model.num_timesteps < budget
 
 
 def team_returns(env, policy, n_episodes):
@@ -79,13 +68,8 @@ def team_returns(env, policy, n_episodes):
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_qmix_beats_a_random_team_at_predator_prey(seed):
-    env = make_vec_env("PredatorPrey-v0", n_envs=4, seed=seed)
-    # Captures are rare under random actions (0.1% of random episodes): frequent target updates and a long
-    # exploration phase let the few early captures propagate back to the chase.
-    model = QMIX("MlpPolicy", env, seed=seed, learning_rate=1e-3, gamma=0.9, learning_starts=1_000, batch_size=64,
-                 train_freq=1, target_update_interval=250, exploration_fraction=0.5,
-                 policy_kwargs=dict(net_arch=[64, 64]))
-    model.learn(PREDATOR_PREY_BUDGET)
+    model, budget = shipped_model(QMIX, "PredatorPrey-v0", seed)
+    model.learn(budget)
 
     eval_env = gym.make("PredatorPrey-v0")
     eval_env.action_space.seed(0)

@@ -1,6 +1,6 @@
 """The project's main job in one command: a VDN team learns the two-robot doorway grid world.
 
-    python -m zoo.demo [--algo vdn|qmix] [--budget 200000] [--seed 0]
+    python -m zoo.demo [--algo vdn|qmix] [--budget STEPS] [--seed 0]
 
 Training stops as soon as the greedy team solves the task (both robots at their goals, no collision: team
 return 20), or at the budget. The end prints what a person wants to know: the greedy return, the steps it
@@ -19,21 +19,11 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_nsr import QMIX, VDN
+from zoo.hyperparams import shipped_arguments
 
 ENV_ID = "GridWorldMap1-v0"
 OPTIMAL_RETURN = 20.0
-# The measured hyperparameters of hyperparams/vdn.yml and qmix.yml for this map.
-HYPERPARAMS = dict(
-    learning_rate=1e-3,
-    gamma=0.9,
-    buffer_size=100_000,
-    learning_starts=1_000,
-    batch_size=64,
-    train_freq=1,
-    target_update_interval=500,
-    exploration_fraction=0.3,
-    policy_kwargs=dict(net_arch=[64], share_parameters=False),
-)
+ALGOS = {"vdn": VDN, "qmix": QMIX}
 
 
 def greedy_episode(policy, seed: int = 0) -> tuple[float, int, list[str]]:
@@ -52,18 +42,22 @@ def greedy_episode(policy, seed: int = 0) -> tuple[float, int, list[str]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", choices=["vdn", "qmix"], default="vdn")
-    parser.add_argument("--budget", type=int, default=200_000, help="most env steps to train")
+    parser.add_argument("--budget", type=int, default=None, help="most env steps to train (default: the yaml's)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     th.set_num_threads(1)
 
-    algo = {"vdn": VDN, "qmix": QMIX}[args.algo]
-    model = algo("MlpPolicy", make_vec_env(ENV_ID, n_envs=4, seed=args.seed), seed=args.seed, **HYPERPARAMS)
+    algo = ALGOS[args.algo]
+    settings, hyperparams = shipped_arguments(args.algo, algo, ENV_ID)
+    budget = args.budget or settings["n_timesteps"]
+    env = make_vec_env(ENV_ID, n_envs=settings["n_envs"], seed=args.seed)
+    model = algo(settings["policy"], env, seed=args.seed, **hyperparams)
     solved = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_RETURN - 0.1)
     evaluation = EvalCallback(Monitor(gym.make(ENV_ID)), callback_on_new_best=solved, eval_freq=1_000,
                               n_eval_episodes=1, verbose=0)
-    print(f"Training {args.algo.upper()} on {ENV_ID} (two robots, one doorway), at most {args.budget:,} steps:")
-    model.learn(args.budget, callback=evaluation, progress_bar=True)
+    print(f"Training {args.algo.upper()} on {ENV_ID} (two robots, one doorway), hyperparameters from "
+          f"hyperparams/{args.algo}.yml, at most {budget:,} steps:")
+    model.learn(budget, callback=evaluation, progress_bar=True)
 
     team_return, length, frames = greedy_episode(lambda obs: model.predict(obs, deterministic=True)[0])
     random_space = gym.make(ENV_ID).action_space

@@ -303,6 +303,9 @@ class EnvWrapper:
         return env
 
 
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "env_kwargs", "env_wrapper")
+
+
 def preprocess(hyperparams: dict[str, Any], algo_class: type, algo: str, source: str) -> dict[str, Any]:
     """
     Turn an entry (yaml values, strings included) into constructor arguments plus the zoo's keys:
@@ -332,6 +335,17 @@ def preprocess(hyperparams: dict[str, Any], algo_class: type, algo: str, source:
         raise UsageError(f"unknown policy {policy!r} for {algo} ({source}); known: {', '.join(sorted(aliases))}")
     out["env_wrapper"] = EnvWrapper(wrapper_list(out.get("env_wrapper")))
     return out
+
+
+def shipped_arguments(algo: str, algo_class: type, env_id: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """
+    The entry of ``env_id`` in ``hyperparams/<algo>.yml``, for code that builds a model without the CLI
+    (the demo, the learning tests), split into the zoo's own keys (``n_envs``, ``n_timesteps``, ``policy``,
+    ``env_kwargs``, ``env_wrapper``) and the algorithm's constructor arguments.
+    """
+    arguments = preprocess(load_entry(algo, env_id), algo_class, algo, f"hyperparams/{algo}.yml")
+    zoo_keys = {key: arguments.pop(key) for key in ZOO_KEYS if key in arguments}
+    return zoo_keys, arguments
 
 
 def yaml_ready(value: Any) -> Any:

@@ -105,7 +105,8 @@ class AgentQNetworks(nn.Module):
             agent_ids = self.agent_ids.repeat(batch_size, 1)
             q_values = self.heads[0](th.cat([features, agent_ids], dim=1)).view(batch_size, self.n_agents, -1)
         else:
-            q_values = th.stack([head(extractor(obs[:, i])) for i, (extractor, head) in enumerate(zip(self.extractors, self.heads))], dim=1)
+            networks = zip(self.extractors, self.heads)
+            q_values = th.stack([head(extractor(obs[:, i])) for i, (extractor, head) in enumerate(networks)], dim=1)
         if self.missing_actions is not None:
             q_values = q_values.masked_fill(self.missing_actions, -th.inf)
         return q_values
