@@ -14,6 +14,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
@@ -102,7 +103,7 @@ class AgentQNetworks(nn.Module):
         obs = obs.float() / self.scale
         if self.share_parameters:
             features = self.extractors[0](obs.reshape(batch_size * self.n_agents, *obs.shape[2:]))
-            agent_ids = self.agent_ids.repeat(batch_size, 1)
+            agent_ids = self.agent_ids.expand(batch_size, -1, -1).reshape(batch_size * self.n_agents, -1)
             q_values = self.heads[0](th.cat([features, agent_ids], dim=1)).view(batch_size, self.n_agents, -1)
         else:
             networks = zip(self.extractors, self.heads)
@@ -220,6 +221,23 @@ class TeamQPolicy(BasePolicy):
         )
         mixer = self.mixer_class(n_agents=self.n_agents, state_dim=int(np.prod(state_space.shape)), **self.mixer_kwargs)
         return TeamQNetwork(agents, mixer, state_space, self.normalize_images).to(self.device)
+
+    def obs_to_tensor(self, observation: dict[str, np.ndarray]) -> tuple[PyTorchObs, bool]:
+        """
+        The joint observation as batched tensors, and whether it was already batched.
+
+        SB3's version deep-copies the dict and inspects every key for image layouts; a team observation is
+        channel-first by construction, and acting only reads ``"obs"``, so this one converts without copies
+        (SB3's checks still raise their messages on wrong shapes).
+        """
+        if not isinstance(observation, dict):
+            raise ValueError(f"Team policies take the joint adapter's Dict observation, got {type(observation).__name__}")
+        vectorized = is_vectorized_observation(np.asarray(observation["obs"]), self.observation_space["obs"])
+        device = self.device
+        return {
+            key: th.as_tensor(np.asarray(observation[key]), device=device).reshape(-1, *space.shape)
+            for key, space in self.observation_space.spaces.items()
+        }, vectorized
 
     def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
