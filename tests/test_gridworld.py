@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
-from stable_baselines3 import DQN
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_nsr  # noqa: F401  (registers the ids)
@@ -310,15 +309,6 @@ def test_source_task_env_checkers(env_id):
         warnings.simplefilter("always")
         gym_check_env(env)
     assert not caught, [str(w.message) for w in caught]
-
-
-@pytest.mark.parametrize("env_id", sorted(SOURCE_IDS.values()))
-def test_dqn_runs_on_source_task(env_id):
-    env = gym.make(env_id, random_starts=True)
-    model = DQN("MlpPolicy", env, learning_starts=100, buffer_size=1000, seed=0, device="cpu")
-    model.learn(1000)
-    action, _ = model.predict(env.observation_space.sample(), deterministic=True)
-    assert env.action_space.contains(int(action))
 
 
 # ------------------------------------------------------------------------------------------------ layouts

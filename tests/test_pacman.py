@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
-from stable_baselines3 import DQN
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_nsr  # noqa: F401  (registers the ids)
@@ -389,14 +388,6 @@ def test_team_id_builds():
     assert env.observation_space.contains(obs)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert reward == -1.0 or reward == 10.0
-
-
-def test_dqn_runs_on_source_task():
-    env = gym.make("PacManSingleGhost-v0")
-    model = DQN("MlpPolicy", env, learning_starts=100, buffer_size=1000, seed=0, device="cpu")
-    model.learn(1000)
-    action, _ = model.predict(env.observation_space.sample(), deterministic=True)
-    assert env.action_space.contains(int(action))
 
 
 # ------------------------------------------------------------------------------------------------ layouts and rendering

@@ -10,7 +10,6 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from mpe2 import simple_tag_v3
 from pettingzoo.test import parallel_api_test, parallel_seed_test
-from stable_baselines3 import DQN
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_nsr  # noqa: F401  (registers the ids)
@@ -258,14 +257,6 @@ def test_source_task_checkers_have_no_warnings():
         sb3_check_env(env.unwrapped)
         sb3_check_env(SingleAgentEnv(predator_prey_v0.parallel_env(num_adversaries=1, prey_policy="random")))
     assert [str(w.message) for w in caught] == []
-
-
-def test_dqn_runs_on_source_task():
-    env = gym.make("PredatorPreySingle-v0")
-    model = DQN("MlpPolicy", env, learning_starts=200, train_freq=4, buffer_size=1_000, seed=0, device="cpu")
-    model.learn(1_000)
-    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
-    assert env.action_space.contains(int(action))
 
 
 def test_team_id():

@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
@@ -26,6 +27,15 @@ def test_source_id_is_one_learner_alone(env_id):
     assert isinstance(env.unwrapped, SingleAgentEnv)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
+
+
+@pytest.mark.parametrize("env_id", SOURCE_IDS)
+def test_dqn_runs_on_every_source_task(env_id):
+    env = gym.make(env_id)
+    model = DQN("MlpPolicy", env, learning_starts=100, buffer_size=1_000, seed=0, device="cpu")
+    model.learn(1_000)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert env.action_space.contains(int(action))
 
 
 # "sb3_nsr:<id>" makes gym.make import the package first: SubprocVecEnv's workers start from a fresh
