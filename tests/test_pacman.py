@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr.envs import pacman_v0
 from sb3_nsr.envs.pacman_v0 import EAST, NORTH, SOUTH, STOP, WEST
+from sb3_nsr.envs.opponents import GreedyQPolicy
 from wrappers import SingleAgentEnv
 
 # maze1 (13 x 19): Pac-Man starts at (9, 9), ghost_0 at (7, 1), ghost_1 at (7, 17).
@@ -43,7 +44,9 @@ def where(channel: np.ndarray) -> list[list[int]]:
 @pytest.mark.parametrize("num_ghosts", [1, 2])
 @pytest.mark.parametrize("maze", ["maze1", "maze2"])
 def test_parallel_api(num_ghosts, maze):
-    parallel_api_test(pacman_v0.parallel_env(maze=maze, num_ghosts=num_ghosts), num_cycles=1000)
+    # The shipped DQN Pac-Man plays maze1 only; maze2 uses the scripted one.
+    pacman_policy = "dqn" if maze == "maze1" else "scripted"
+    parallel_api_test(pacman_v0.parallel_env(maze=maze, num_ghosts=num_ghosts, pacman_policy=pacman_policy), num_cycles=1000)
     # Long episodes with a Pac-Man that rarely gets caught, so the 1000 cycles are really run.
     long = pacman_v0.parallel_env(maze=maze, num_ghosts=num_ghosts, max_steps=1000, pacman_policy="random")
     parallel_api_test(long, num_cycles=1000)
@@ -289,7 +292,7 @@ def test_local_view_along_an_episode_with_the_default_env():
 
 
 def test_scripted_pacman_eats_pellets_when_no_ghost_is_near():
-    env = pacman_v0.parallel_env(pacman_epsilon=0.0, pacman_speed=1.0)
+    env = pacman_v0.parallel_env(pacman_policy="scripted", pacman_epsilon=0.0, pacman_speed=1.0)
     for seed in range(5):
         obs, _ = env.reset(seed=seed, options={"ghosts": [(1, 1), (1, 17)]})
         counts = [obs["ghost_0"][1].sum() // 255]
@@ -302,7 +305,7 @@ def test_scripted_pacman_eats_pellets_when_no_ghost_is_near():
 
 @pytest.mark.parametrize("pacman, ghost", [((9, 9), (9, 8)), ((9, 9), (9, 10)), ((7, 9), (6, 9)), ((3, 5), (3, 4))])
 def test_scripted_pacman_moves_away_from_an_adjacent_ghost(pacman, ghost):
-    env = pacman_v0.parallel_env(num_ghosts=1, pacman_epsilon=0.0, pacman_speed=1.0)
+    env = pacman_v0.parallel_env(num_ghosts=1, pacman_policy="scripted", pacman_epsilon=0.0, pacman_speed=1.0)
     dist, index = env.maze.dist, env.maze.index
     for seed in range(10):
         env.reset(seed=seed, options={"pacman": pacman, "ghosts": [ghost]})
@@ -401,15 +404,21 @@ GOOD = """
 """
 
 
+def test_shipped_pacman_is_the_default_and_refuses_other_mazes():
+    assert isinstance(pacman_v0.parallel_env().pacman_policy, GreedyQPolicy)
+    with pytest.raises(ValueError, match=r"pacman_policy='dqn': the policy at .* other observations than this task's \(4, 11, 15\)"):
+        pacman_v0.parallel_env(maze="maze2")
+
+
 def test_custom_layout():
-    env = pacman_v0.parallel_env(layout=GOOD, render_mode="ansi")
+    env = pacman_v0.parallel_env(layout=GOOD, pacman_policy="scripted", render_mode="ansi")
     obs, _ = env.reset(seed=0)
     assert env.observation_space("ghost_0").shape == (5, 5, 9)
     assert where(obs["ghost_0"][2]) == [[1, 7]] and where(obs["ghost_1"][3]) == [[3, 7]]
     assert obs["ghost_0"][1].sum() // 255 == GOOD.count(".")
     parallel_api_test(env, num_cycles=200)
     # Indented layouts are dedented.
-    indented = pacman_v0.parallel_env(layout="\n".join("    " + line for line in GOOD.split("\n")))
+    indented = pacman_v0.parallel_env(layout="\n".join("    " + line for line in GOOD.split("\n")), pacman_policy="scripted")
     np.testing.assert_array_equal(indented.reset(seed=0)[0]["ghost_0"], obs["ghost_0"])
 
 
@@ -449,3 +458,130 @@ def test_render_modes():
     assert env.render().splitlines()[9][9] == "X"
     with pytest.raises(ValueError):
         pacman_v0.parallel_env(render_mode="human")
+
+
+# ------------------------------------------------------------------------------------------------ Pac-Man's task
+
+
+def cell(env, rc):
+    return int(env.maze.index[rc])
+
+
+def ghost_actions(maze_env, ghost, pacman, epsilon, seeds=range(50)):
+    return {
+        pacman_v0.scripted_ghost_action(
+            maze_env.maze, cell(maze_env, ghost), cell(maze_env, pacman), epsilon, np.random.default_rng(s).random
+        )
+        for s in seeds
+    }
+
+
+def test_scripted_ghost_steps_along_a_shortest_path():
+    env = pacman_v0.parallel_env()
+    # Along the corridor of row 3: only East shortens the way.
+    assert ghost_actions(env, (3, 1), (3, 5), 0.0) == {EAST}
+    # From the top-left corner to (3, 5) South and East are both 6 moves: ties are broken at random.
+    assert ghost_actions(env, (1, 1), (3, 5), 0.0) == {SOUTH, EAST}
+    # Every chosen move brings the ghost one step closer, wherever the two are.
+    dist, nxt = env.maze.dist, env.maze.next_cell
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        g, p = rng.choice(len(env.maze.cells), size=2, replace=False)
+        a = pacman_v0.scripted_ghost_action(env.maze, int(g), int(p), 0.0, rng.random)
+        assert dist[nxt[g, a], p] == dist[g, p] - 1
+    # epsilon = 1: uniformly random actions, Stop included.
+    assert ghost_actions(env, (3, 1), (3, 5), 1.0, seeds=range(200)) == {NORTH, SOUTH, EAST, WEST, STOP}
+
+
+def player(**kwargs) -> pacman_v0.PacManPlayerEnv:
+    return pacman_v0.PacManPlayerEnv(**kwargs)
+
+
+@pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
+def test_player_env_checkers(render_mode):
+    for checker in (gym_check_env, sb3_check_env):
+        env = gym.make("PacManPlayer-v0", render_mode=render_mode).unwrapped
+        assert isinstance(env, pacman_v0.PacManPlayerEnv)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            checker(env)
+        messages = [str(w.message) for w in caught]
+        assert all("minimal resolution for an image is 36x36" in m for m in messages), messages
+
+
+def test_player_spaces_and_dynamics_of_the_team_task():
+    env = player()
+    team = pacman_v0.parallel_env()
+    assert env.observation_space == team.pacman_observation_space == gym.spaces.Box(0, 255, (4, H, W), np.uint8)
+    assert env.action_space == gym.spaces.Discrete(5)
+    assert env.world.possible_agents == ["ghost_0", "ghost_1"]
+    # Same slowness and step limit as the team task.
+    assert env.world.pacman_speed == team.pacman_speed and env.world.max_steps == team.max_steps
+    obs, info = env.reset(seed=0)
+    assert info == {"pellets_eaten": 0}
+    team.reset(seed=0)
+    np.testing.assert_array_equal(obs, team.pacman_observation())
+    assert where(obs[2]) == [[9, 9]] and where(obs[3]) == [[7, 1], [7, 17]]
+    assert player(num_ghosts=1).reset(seed=0)[0][3].sum() // 255 == 1
+    with pytest.raises(ValueError, match="ghost_epsilon"):
+        player(ghost_epsilon=1.5)
+    with pytest.raises(ValueError):
+        env.step(5)
+
+
+def test_player_eating_a_pellet_gives_one():
+    env = player(pacman_speed=1.0, ghost_epsilon=0.0)
+    obs, _ = env.reset(seed=0, options={"ghosts": [(1, 1), (1, 17)]})
+    assert obs[1, 9, 10] == 255
+    obs, reward, term, trunc, info = env.step(EAST)
+    assert reward == 1.0 and not term and not trunc and info["pellets_eaten"] == 1
+    assert obs[1, 9, 10] == 0 and where(obs[2]) == [[9, 10]]
+    obs, reward, _, _, info = env.step(WEST)  # back onto the empty start cell
+    assert reward == 0.0 and info["pellets_eaten"] == 1
+    # Slow Pac-Man: with pacman_speed 0 it never moves, so it never eats.
+    env = player(pacman_speed=0.0)
+    env.reset(seed=0, options={"ghosts": [(1, 1), (1, 17)]})
+    assert env.step(EAST)[1] == 0.0 and env.world.maze.cells[env.world._pac] == (9, 9)
+
+
+def test_player_caught_gives_minus_ten_and_terminates():
+    env = player(pacman_speed=1.0, ghost_epsilon=0.0)
+    env.reset(seed=0, options={"pacman": (9, 9), "ghosts": [(9, 8), (1, 1)], "pellets": []})
+    _, reward, term, trunc, _ = env.step(STOP)  # ghost_0 chases East onto Pac-Man
+    assert reward == -10.0 and term and not trunc
+    with pytest.raises(RuntimeError):
+        env.step(STOP)
+    # A pellet eaten on the step of the capture still counts: 1 - 10.
+    env.reset(seed=0, options={"pacman": (9, 9), "ghosts": [(9, 8), (1, 1)], "pellets": [(9, 8)]})
+    _, reward, term, _, info = env.step(WEST)  # Pac-Man and ghost_0 swap cells
+    assert reward == -9.0 and term and info["pellets_eaten"] == 1
+
+
+def test_player_step_limit_truncates():
+    env = player(max_steps=3, pacman_speed=1.0)
+    env.reset(seed=0, options={"ghosts": [(1, 1), (1, 17)], "pellets": []})
+    for _ in range(2):
+        _, reward, term, trunc, _ = env.step(STOP)
+        assert reward == 0.0 and not term and not trunc
+    _, reward, term, trunc, _ = env.step(STOP)
+    assert reward == 0.0 and not term and trunc
+
+
+def test_player_same_seed_same_episode():
+    def episode(seed):
+        env = player()
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        out = [obs]
+        for _ in range(300):
+            obs, reward, term, trunc, _ = env.step(int(rng.integers(5)))
+            out += [obs, reward, term, trunc]
+            if term or trunc:
+                out.append(env.reset()[0])
+        return out
+
+    def same(a, b):
+        return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
+
+    assert same(episode(1), episode(1))
+    assert not same(episode(1), episode(2))

@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr.envs import predator_prey_v0
+from sb3_nsr.envs.opponents import GreedyQPolicy
 from wrappers import SingleAgentEnv
 
 ADVERSARIES = ("adversary_0", "adversary_1", "adversary_2")
@@ -134,7 +135,11 @@ def test_same_physics_and_observations_as_mpe2(num_adversaries):
             landmark.state.p_pos = pos.copy()
         for agent in env.possible_agents:
             assert np.array_equal(obs[agent], reference.observe(agent))
-        assert np.array_equal(env.prey_observation(), reference.observe("agent_0"))
+        native = reference.observe("agent_0")  # [vel, pos, obstacles, adversaries by index]
+        adversaries = native[4 + 2 * len(obstacle_pos) :].reshape(n, 2)
+        nearest = np.argsort(np.hypot(*adversaries.T.astype(np.float64)), kind="stable")[np.arange(3) % n]
+        expected = np.concatenate((native[: 4 + 2 * len(obstacle_pos)], adversaries[nearest].ravel()))
+        assert np.array_equal(env.prey_observation(), expected)
         positions = np.array([e.state.p_pos for e in world.entities])
         gaps = np.linalg.norm(positions[:, None] - positions[None], axis=-1) - sizes[:, None] - sizes[None]
         contacts += bool((gaps[: n + 1] < 0.01)[~np.eye(n + 1, len(sizes), dtype=bool)].any())
@@ -304,7 +309,7 @@ def test_callable_prey_policy_is_used():
     env.step(still(env))
     assert len(calls) == 1 and calls[0].shape == (4 + 4 + 6,) and calls[0].dtype == np.float32
     np.testing.assert_allclose(calls[0][4:8], (OBSTACLES - [0.0, 0.0]).ravel(), rtol=1e-6)
-    np.testing.assert_allclose(calls[0][8:], (FAR - [0.0, 0.0]).ravel(), rtol=1e-6)
+    np.testing.assert_allclose(calls[0][8:], (FAR - [0.0, 0.0]).ravel(), rtol=1e-6)  # equally far: by index
     prey_vel = env.state()[14:16]
     assert prey_vel[0] < 0 and prey_vel[1] == 0
 
@@ -321,3 +326,156 @@ def test_rgb_render():
     assert frame.shape == (350, 350, 3) and frame.dtype == np.uint8
     colours = {tuple(c) for c in frame.reshape(-1, 3)}
     assert {(255, 255, 255), (170, 70, 70), (70, 170, 70), (50, 50, 50)} <= colours
+
+
+# ------------------------------------------------------------------------------------------------ prey observation
+
+
+def test_prey_observation_nearest_first():
+    env = predator_prey_v0.parallel_env()
+    adversaries = [[0.5, 0.0], [0.0, -0.3], [-0.3, 0.3]]  # from the prey: 0.447, 0.510, 0.412 away
+    env.reset(seed=0, options=situation(adversaries, prey_pos=(0.1, 0.2), prey_vel=(0.3, -0.4)))
+    obs = env.prey_observation()
+    assert obs.dtype == np.float32 and obs.shape == env.prey_observation_space.shape == (14,)
+    assert obs in env.prey_observation_space
+    expected = [0.3, -0.4, 0.1, 0.2, -0.7, -0.8, 0.5, -0.8, -0.4, 0.1, 0.4, -0.2, -0.1, -0.5]
+    np.testing.assert_allclose(obs, expected, rtol=1e-6, atol=1e-7)
+
+
+def test_prey_observation_repeats_cyclically():
+    one = predator_prey_v0.parallel_env(num_adversaries=1)
+    one.reset(seed=0, options=situation([[0.5, 0.0]], prey_pos=(0.1, 0.2)))
+    obs = one.prey_observation()
+    assert obs.shape == one.prey_observation_space.shape == (14,)
+    np.testing.assert_allclose(obs[8:], [0.4, -0.2] * 3, rtol=1e-6)
+
+    two = predator_prey_v0.parallel_env(num_adversaries=2)
+    two.reset(seed=0, options=situation([[0.5, 0.0], [-0.3, 0.3]], prey_pos=(0.1, 0.2)))
+    np.testing.assert_allclose(two.prey_observation()[8:], [-0.4, 0.1, 0.4, -0.2, -0.4, 0.1], rtol=1e-6)
+    assert two.prey_observation_space == one.prey_observation_space == predator_prey_v0.parallel_env().prey_observation_space
+
+
+def test_prey_observation_space_has_no_adversary_count():
+    spaces = [predator_prey_v0.parallel_env(num_adversaries=n).prey_observation_space for n in (1, 3, 5)]
+    assert spaces[0] == spaces[1] == spaces[2]
+    assert predator_prey_v0.parallel_env(num_obstacles=3, prey_policy="scripted").prey_observation_space.shape == (16,)
+
+
+def test_shipped_prey_is_the_default_and_refuses_other_worlds():
+    env = predator_prey_v0.parallel_env()
+    assert isinstance(env.prey_policy, GreedyQPolicy)
+    with pytest.raises(ValueError, match=r"prey_policy='dqn': the policy at .* other observations than this task's \(16,\)"):
+        predator_prey_v0.parallel_env(num_obstacles=3)
+
+
+# ------------------------------------------------------------------------------------------------ prey's task
+
+
+def test_scripted_chaser_heads_for_the_prey():
+    chase = predator_prey_v0.scripted_chaser_action
+    assert chase(np.array([0.0, 0.0]), np.array([0.5, 0.1])) == 2
+    assert chase(np.array([0.0, 0.0]), np.array([-0.5, 0.4])) == 1
+    assert chase(np.array([0.2, 0.3]), np.array([0.1, -0.4])) == 3
+    assert chase(np.array([0.2, -0.3]), np.array([0.25, 0.4])) == 4
+    assert chase(np.array([0.0, 0.0]), np.array([0.3, 0.3])) == 2  # a tie goes to the horizontal move
+    assert chase(np.array([0.1, 0.1]), np.array([0.1, 0.1])) == 0
+
+
+def test_boundary_penalty():
+    penalty = predator_prey_v0.boundary_penalty
+    assert penalty(np.array([0.89, -0.5])) == 0.0
+    assert penalty(np.array([0.95, 0.0])) == pytest.approx(0.5)
+    assert penalty(np.array([-0.95, 1.2])) == pytest.approx(0.5 + np.exp(0.4))
+    assert penalty(np.array([3.0, 0.0])) == 10.0
+
+
+def test_prey_escape_checkers_have_no_warnings():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env = gym.make("PredatorPreyEscape-v0")
+        assert isinstance(env.unwrapped, predator_prey_v0.PreyEscapeEnv)
+        assert env.observation_space.shape == (14,) and env.action_space.n == 5
+        gym_check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+        sb3_check_env(predator_prey_v0.PreyEscapeEnv(num_adversaries=1, chaser_epsilon=0.3))
+    assert [str(w.message) for w in caught] == []
+
+
+def test_prey_escape_observation_is_the_prey_observation():
+    env = predator_prey_v0.PreyEscapeEnv()
+    obs, _ = env.reset(seed=0, options=situation([[0.5, 0.0], [0.0, -0.3], [-0.3, 0.3]], prey_pos=(0.1, 0.2)))
+    assert np.array_equal(obs, env.world_env.prey_observation())
+    assert env.observation_space == env.world_env.prey_observation_space
+
+
+def test_prey_escape_capture_is_minus_ten_and_terminates():
+    env = predator_prey_v0.PreyEscapeEnv()
+    env.reset(seed=0, options=situation([[0.1, 0.0], *FAR[1:]]))  # touching
+    _, reward, terminated, truncated, info = env.step(0)
+    assert reward == -10.0 and terminated and not truncated
+    assert info == {"is_success": False}
+    with pytest.raises(RuntimeError):
+        env.step(0)
+
+
+def test_prey_escape_boundary_penalty_and_truncation():
+    env = predator_prey_v0.PreyEscapeEnv(max_cycles=3)
+    env.reset(seed=0, options=situation(FAR, prey_pos=(0.95, 0.0)))  # the chasers are far: no capture
+    # The prey stays still (its velocity is zero, nothing pushes it): -(0.95 - 0.9) * 10 each step.
+    for t in range(3):
+        obs, reward, terminated, truncated, info = env.step(0)
+        np.testing.assert_allclose(obs[2:4], [0.95, 0.0], rtol=1e-6)
+        assert reward == pytest.approx(-0.5) and not terminated
+        assert truncated == (t == 2)
+    assert info == {"is_success": True}
+    env.reset(seed=0, options=situation(FAR, prey_pos=(0.2, -0.3)))
+    assert env.step(0)[1] == 0.0
+
+
+def test_prey_escape_chasers_chase():
+    env = predator_prey_v0.PreyEscapeEnv(num_adversaries=1)
+    env.reset(seed=0, options=situation([[0.6, 0.0]], prey_pos=(0.0, 0.0)))
+    for _ in range(5):
+        env.step(0)
+    adversary = env.world_env.state()[:2]
+    assert adversary[0] < 0.4 and abs(adversary[1]) < 1e-6
+
+
+def test_prey_escape_same_seed_same_episode():
+    def episode(seed, epsilon):
+        env = predator_prey_v0.PreyEscapeEnv(chaser_epsilon=epsilon)
+        env.action_space.seed(seed)
+        obs, _ = env.reset(seed=seed)
+        trace = [obs]
+        for _ in range(50):
+            obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            trace += [obs, np.float32(reward)]
+            if terminated or truncated:
+                break
+        return np.concatenate([np.ravel(x) for x in trace])
+
+    for epsilon in (0.0, 0.5):
+        assert np.array_equal(episode(3, epsilon), episode(3, epsilon))
+    assert not np.array_equal(episode(3, 0.5), episode(4, 0.5))
+
+
+def test_prey_escape_world_is_the_team_task_world():
+    """reset(seed=s) draws the world of PredatorPreyEnv.reset(seed=s), so prey policies compare on the same starts."""
+    escape = predator_prey_v0.PreyEscapeEnv()
+    team = predator_prey_v0.parallel_env()
+    for seed in range(5):
+        escape.reset(seed=seed)
+        team.reset(seed=seed)
+        assert np.array_equal(escape.world_env.state(), team.state())
+
+
+def test_prey_escape_random_chasers():
+    env = predator_prey_v0.PreyEscapeEnv(chaser_epsilon=1.0)
+    env.reset(seed=0, options=situation([[0.6, 0.0], *FAR[1:]], prey_pos=(0.0, 0.0)))
+    for _ in range(10):
+        env.step(0)
+    assert not np.allclose(env.world_env.state()[1], 0.0)  # a straight chaser would not move vertically
+    with pytest.raises(ValueError, match="chaser_epsilon"):
+        predator_prey_v0.PreyEscapeEnv(chaser_epsilon=1.5)
+    with pytest.raises(ValueError, match="action"):
+        env.step(5)

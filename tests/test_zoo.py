@@ -12,6 +12,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pytest
 import yaml
@@ -20,16 +21,19 @@ from optuna.storages.journal import JournalFileBackend
 from optuna.trial import TrialState
 from PIL import Image, ImageSequence
 from stable_baselines3 import DQN
+from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_nsr  # noqa: F401
-from sb3_nsr import QMIX, VDN
+from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
+from wrappers import NSRRouter
 from zoo import hyperparams as hp
 from zoo import registry
+from zoo.callbacks import RoutedEvalCallback
 from zoo.exp_manager import ExperimentManager
 from zoo.train import get_parser
 
 ROOT = Path(__file__).resolve().parents[1]
-CLASSES = {"dqn": DQN, "vdn": VDN, "qmix": QMIX}
+CLASSES = {"dqn": DQN, "vdn": VDN, "qmix": QMIX, "nsr_vdn": NSRVDN, "nsr_qmix": NSRQMIX, "dvft_vdn": DVFTVDN, "dvft_qmix": DVFTQMIX}
 # Small budgets: learning starts early, a small buffer, one env unless said otherwise.
 SMALL = ["-params", "n_envs:1", "learning_starts:50", "buffer_size:1000"]
 
@@ -236,6 +240,107 @@ def test_failed_and_nan_trials_are_pruned(tmp_path):
     assert (tmp_path / "vdn_breaking" / "report_GridWorldMap1-v0_vdn_breaking_GridWorldMap1-v0" / "report.csv").is_file()
 
 
+# ------------------------------------------------------------------------------------------------ transfer methods
+# Tiny phase budgets: 200 of the 400 steps (4 envs, the yaml's) in the NSR / pre-training phase, then learning.
+TRANSFER_BUDGETS = {"nsr_vdn": "nsr_steps:200", "nsr_qmix": "nsr_steps:200", "dvft_vdn": "pretrain_steps:200",
+                    "dvft_qmix": "pretrain_steps:200"}  # fmt: skip
+# The yaml's NSR-VFT parameters overridden from the command line (nsr_vdn's run).
+NSR_OVERRIDES = ["nsr_tau:2.0", "n_step:3", "routing_rule:per_agent", "nsr_target:literal"]
+_transfer_runs: dict[str, Path] = {}
+
+
+@pytest.fixture(scope="module")
+def transfer_log(tmp_path_factory):
+    return tmp_path_factory.mktemp("transfer")
+
+
+def transfer_run(log: Path, algo: str) -> Path:
+    """``zoo.train`` of a transfer method on GridWorldMap1-v0 with evaluations (once per module and algorithm)."""
+    if algo not in _transfer_runs:
+        overrides = NSR_OVERRIDES if algo == "nsr_vdn" else []
+        result = train("--algo", algo, "--env", "GridWorldMap1-v0", "-f", log, "-n", 400, "--seed", 1, "--eval-freq", 200,
+                       "--eval-episodes", 1, "-params", TRANSFER_BUDGETS[algo], "learning_starts:50", "buffer_size:1000",
+                       *overrides, timeout=240)  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        _transfer_runs[algo] = log / algo / "GridWorldMap1-v0_1"
+    return _transfer_runs[algo]
+
+
+@pytest.mark.parametrize("algo", list(TRANSFER_BUDGETS))
+def test_transfer_train_log_layout(transfer_log, algo):
+    env_id = "GridWorldMap1-v0"
+    run = transfer_run(transfer_log, algo)
+    files = {p.name for p in run.iterdir()}
+    expected = {f"{env_id}.zip", "best_model.zip", "evaluations.npz", "command.txt", env_id}
+    expected |= {f"{i}.monitor.csv" for i in range(4)}
+    assert expected <= files, expected - files
+    assert {p.name for p in (run / env_id).iterdir()} == {"config.yml", "args.yml"}
+    config = yaml.safe_load((run / env_id / "config.yml").read_text())
+    assert config["env_wrapper"] == "wrappers.NSRRouter" and config["n_timesteps"] == 400 and config["n_envs"] == 4
+    evaluations = np.load(run / "evaluations.npz")
+    assert list(evaluations["timesteps"]) == [200, 400]
+
+    model = CLASSES[algo].load(run / f"{env_id}.zip")
+    assert type(model) is CLASSES[algo] and model.num_timesteps == 400 and model.learning_starts == 50
+    assert type(CLASSES[algo].load(run / "best_model.zip")) is CLASSES[algo]
+    if algo.startswith("nsr"):
+        assert model.nsr_fitted and model.nsr_steps == 200
+        assert config["nsr_steps"] == 200 and config["delta"] == 0.8
+        if algo == "nsr_vdn":  # the command line's values over the yaml's
+            assert (model.nsr_tau, model.n_step, model.routing_rule, model.nsr_target) == (2.0, 3, "per_agent", "literal")
+            assert (config["nsr_tau"], config["n_step"], config["routing_rule"], config["nsr_target"]) == (2.0, 3, "per_agent", "literal")
+            assert model.tau == 1.0  # SB3's soft-update coefficient is another parameter
+        else:  # the yaml's
+            assert (model.nsr_tau, model.n_step, model.routing_rule, model.nsr_target) == (1.0, 1, "joint", "bootstrapped")
+    else:
+        assert model.pretrain_steps == 200 and model.alpha == 0.5 and model.pretrain_epsilon == 0.1
+
+
+@pytest.mark.parametrize("algo_class, phase_key", [(NSRVDN, "nsr_steps"), (DVFTVDN, "pretrain_steps")])
+def test_routed_eval_callback(algo_class, phase_key):
+    """The eval env plays the model's policy: routed for NSR-VFT once its NSR networks are fitted, the team's for DVFT."""
+    env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=0, wrapper_class=NSRRouter)
+    eval_env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=1, wrapper_class=NSRRouter)
+    assert eval_env.get_attr("mode") == ["team"]  # the router's default: the team's actions pass through
+    model = algo_class("MlpPolicy", env, learning_starts=50, buffer_size=1000, seed=0, **{phase_key: 100})
+    callback = RoutedEvalCallback(eval_env, n_eval_episodes=1, eval_freq=150, verbose=0)
+    model.learn(150, callback=callback)
+    assert np.isfinite(callback.last_mean_reward)  # it evaluated, at step 150
+    if algo_class is NSRVDN:
+        assert eval_env.get_attr("mode") == ["route"] and eval_env.get_attr("tau") == [model.nsr_tau]
+        assert eval_env.get_attr("rule") == [model.routing_rule] and eval_env.get_attr("nsr_networks")[0] is not None
+    else:
+        assert eval_env.get_attr("mode") == ["team"]
+    env.close()
+    eval_env.close()
+
+
+def test_enjoy_nsr_qmix(transfer_log):
+    transfer_run(transfer_log, "nsr_qmix")
+    result = zoo("zoo.enjoy", "--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-f", transfer_log, "-n", 60, "--no-render")
+    assert result.returncode == 0, result.stderr
+    assert "Router: mode 'route', tau 1.0, rule 'joint'" in result.stdout
+    episodes = [line for line in result.stdout.splitlines() if line.startswith("Episode ")]
+    assert len(episodes) == 1 and "length 50" in episodes[0]
+
+
+def test_optimize_nsr_qmix(tmp_path):
+    args = ["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-f", tmp_path, "-optimize", "--n-trials", 2, "-n", 400,
+            "--n-evaluations", 2, "--eval-episodes", 1, "--n-startup-trials", 1, "--pruner", "none", "--study-name", "s",
+            "--seed", 1, *SMALL, "nsr_steps:200"]  # fmt: skip
+    result = train(*args, timeout=240)
+    assert result.returncode == 0, result.stderr
+    storage = JournalStorage(JournalFileBackend(str(tmp_path / "nsr_qmix" / "report_GridWorldMap1-v0_s" / "study.journal")))
+    study = optuna.load_study(study_name="s", storage=storage)
+    assert [t.state for t in study.trials] == [TrialState.COMPLETE] * 2, result.stderr
+    for t in study.trials:
+        assert 0.1 <= t.params["nsr_tau"] <= 10 and t.params["n_step"] in (1, 2, 3, 5, 10) and "embed_dim" in t.params
+    entry = yaml.safe_load(result.stdout.split("Best hyperparameters, for hyperparams/nsr_qmix.yml:")[1].split("Report written")[0])
+    best = entry["GridWorldMap1-v0"]
+    assert best["nsr_steps"] == 200 and best["env_wrapper"] == "wrappers.NSRRouter" and "nsr_tau" in best
+    hp.preprocess(best, NSRQMIX, "nsr_qmix", "printed entry")
+
+
 # ------------------------------------------------------------------------------------------------ bad input
 @pytest.fixture(scope="module")
 def bad_files(trained, tmp_path_factory):
@@ -251,7 +356,8 @@ def bad_files(trained, tmp_path_factory):
 
 
 BAD_INPUTS = [
-    (["--algo", "foo", "--env", "GridWorldMap1-v0"], "unknown algo 'foo' (known: dqn, qmix, vdn"),
+    (["--algo", "foo", "--env", "GridWorldMap1-v0"], "unknown algo 'foo' (known: dqn, dvft_qmix, dvft_vdn, nsr_qmix, nsr_vdn, qmix, vdn"),
+    (["--algo", "nsr_vdn", "--env", "GridWorldMap1-v0", "-params", "routing_rule:sideways"], "nsr_vdn refuses these hyperparameters"),
     (["--algo", "vdn", "--env", "Nope-v0"], "unknown env 'Nope-v0'"),
     (["--algo", "vdn", "--env", "GridWorldMap1Robot1-v0"], "vdn cannot take GridWorldMap1Robot1-v0"),
     (["--algo", "dqn", "--env", "GridWorldMap1-v0"], "dqn cannot take GridWorldMap1-v0"),

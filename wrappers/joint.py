@@ -149,6 +149,9 @@ class JointEnv(gym.Env):
     ``MultiDiscrete([action_space(a).n for a in possible_agents])``. Reward: the team reward. ``info`` holds
     ``"rewards"`` (float32 array of per-agent rewards) and, when the task has ``local_observation_space(agent)``,
     ``"local_obs"`` (the agents' local views stacked like the observations, of ``self.local_observation_space``).
+    Once some agent has finished, every step's ``info`` also holds ``"agents_done"`` (bool per agent: its own
+    episode is over) and ``"agents_terminated"`` (it ended by termination, not truncation); steps without these
+    keys have every agent still in.
 
     :param parallel_env: the task; its ``possible_agents`` are the learners, each with a ``Discrete`` action space
     :param state: ``None``: the task's ``state()`` if it has a ``state_space``, else the concatenated observations;
@@ -202,6 +205,7 @@ class JointEnv(gym.Env):
 
         # Per-episode bookkeeping: ``_done[i]`` once agent i has finished; the fast path runs while nobody has.
         self._done = np.zeros(self.n_agents, dtype=bool)
+        self._terminated = np.zeros(self.n_agents, dtype=bool)
         self._all_live = True
         self._episode_over = True
 
@@ -225,6 +229,7 @@ class JointEnv(gym.Env):
         observations, infos = self.parallel_env.reset(seed=seed, options=options)
         live = set(self.parallel_env.agents)
         self._done[:] = [agent not in live for agent in self.agents]
+        self._terminated[:] = False
         self._all_live = not self._done.any()
         self._episode_over = False
         if self._all_live:
@@ -293,6 +298,7 @@ class JointEnv(gym.Env):
             trunc = bool(truncations.get(agent, False))
             if term or trunc or agent not in still_in:
                 self._done[i] = True
+                self._terminated[i] = term
                 finished_any = True
                 # An agent both terminated and truncated counts as terminated (gymnasium's precedence).
                 all_terminated = all_terminated and term
@@ -301,7 +307,11 @@ class JointEnv(gym.Env):
         # Agents done before this step show zeros; those finishing now still show their last observation.
         obs = self._obs.stack_partial([None if was_done[i] else observations.get(a) for i, a in enumerate(agents)])
         reward_list = [0.0 if was_done[i] else float(rewards.get(a, 0.0)) for i, a in enumerate(agents)]
-        info: dict[str, Any] = {"rewards": np.array(reward_list, dtype=np.float32)}
+        info: dict[str, Any] = {
+            "rewards": np.array(reward_list, dtype=np.float32),
+            "agents_done": self._done.copy(),
+            "agents_terminated": self._terminated.copy(),
+        }
         if self._local is not None:
             info["local_obs"] = self._local.stack_partial(
                 [None if was_done[i] or a not in infos else infos[a].get("local_obs") for i, a in enumerate(agents)]

@@ -1,4 +1,4 @@
-"""Callbacks of the zoo: evaluations that feed an Optuna pruner."""
+"""Callbacks of the zoo: evaluations of routed policies (the NSR transfer methods) and ones that feed an Optuna pruner."""
 
 from __future__ import annotations
 
@@ -10,7 +10,28 @@ from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 
-class TrialEvalCallback(EvalCallback):
+def configure_eval_env(model, eval_env: VecEnv) -> None:
+    """
+    Make ``eval_env`` play the policy the model plays: a model with ``configure_router`` (NSR-VFT) gives the
+    eval env's :class:`wrappers.NSRRouter` instances its NSR networks, ``tau`` and rule, and, once the NSR
+    networks are fitted, switches them to ``"route"`` mode. Other models leave the eval env as it is (DVFT's
+    routers stay in their default ``"team"`` mode: the team's actions pass through).
+    """
+    configure = getattr(model, "configure_router", None)
+    if configure is not None:
+        configure(eval_env)
+
+
+class RoutedEvalCallback(EvalCallback):
+    """:class:`EvalCallback` that prepares the eval env with :func:`configure_eval_env` before each evaluation."""
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            configure_eval_env(self.model, self.eval_env)
+        return super()._on_step()
+
+
+class TrialEvalCallback(RoutedEvalCallback):
     """
     Evaluate every ``eval_freq`` calls, report the mean return to the trial and stop training when the pruner
     says so, or when the return or the network's parameters became NaN (``is_pruned``, ``is_nan``).

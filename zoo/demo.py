@@ -1,74 +1,102 @@
-"""The project's main job in one command: a VDN team learns the two-robot doorway grid world.
+"""The project's main job in one command: an NSR-QMIX team learns the two-robot doorway grid world.
 
-    python -m zoo.demo [--algo vdn|qmix] [--budget STEPS] [--seed 0]
+    python -m zoo.demo [--algo nsr_qmix|nsr_vdn|qmix|vdn] [--budget STEPS] [--seed 0]
 
-Training stops as soon as the greedy team solves the task (both robots at their goals, no collision: team
-return 20), or at the budget. The end prints what a person wants to know: the greedy return, the steps it
-took, the greedy episode drawn as text, and a random team for comparison.
+The two robots start from the shipped single-robot experts (``zoo/experts``). NSR-QMIX first fits its N-step
+return model under the experts, then learns as QMIX while the router lets the experts act wherever the
+team task looks like their own (the paper's Algorithm 2). Training stops as soon as the greedy team solves
+the task (both robots at their goals, no collision: team return 20), or at the budget. The end prints what a
+person wants to know: the greedy return, the steps it took (the NSR phase included), the fraction of routed
+steps, the greedy episode as text, a random team for comparison, and where the similarity picture (D per
+cell for each robot, the paper's Figure 5a) was written.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3.common.callbacks import EvalCallback, StopTrainingOnRewardThreshold
+from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.monitor import Monitor
 
-from sb3_nsr import QMIX, VDN
+from zoo.callbacks import RoutedEvalCallback
 from zoo.hyperparams import shipped_arguments
+from zoo.registry import ALGOS
 
 ENV_ID = "GridWorldMap1-v0"
 OPTIMAL_RETURN = 20.0
-ALGOS = {"vdn": VDN, "qmix": QMIX}
 
 
-def greedy_episode(policy, seed: int = 0) -> tuple[float, int, list[str]]:
-    """Play one episode with ``policy(obs) -> joint action``; return its team return, length and text frames."""
-    env = gym.make(ENV_ID, render_mode="ansi")
-    obs, _ = env.reset(seed=seed)
-    frames, episode_return, done = [env.render()], 0.0, False
+def play(model, env, seed: int = 0) -> tuple[float, int, float, list[str]]:
+    """One greedy episode on a (routed) VecEnv of one env: return, length, routed fraction, text frames."""
+    env.seed(seed)
+    obs = env.reset()
+    frames, total, routed, done = [env.env_method("render")[0]], 0.0, [], False
     while not done:
-        obs, reward, terminated, truncated, _ = env.step(policy(obs))
-        episode_return += reward
-        frames.append(env.render())
-        done = terminated or truncated
-    return episode_return, len(frames) - 1, frames
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, dones, infos = env.step(action)
+        total, done = total + float(reward[0]), bool(dones[0])
+        routed.append(bool(np.any(infos[0].get("routed", False))))
+        if not done:
+            frames.append(env.env_method("render")[0])
+    return total, len(routed), float(np.mean(routed)), frames
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--algo", choices=["vdn", "qmix"], default="vdn")
+    parser.add_argument("--algo", choices=["nsr_qmix", "nsr_vdn", "qmix", "vdn"], default="nsr_qmix")
     parser.add_argument("--budget", type=int, default=None, help="most env steps to train (default: the yaml's)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--figures", type=Path, default=Path("logs/demo"), help="where the picture goes")
     args = parser.parse_args()
     th.set_num_threads(1)
 
-    algo = ALGOS[args.algo]
-    settings, hyperparams = shipped_arguments(args.algo, algo, ENV_ID)
+    algo_class = ALGOS[args.algo].algo_class
+    settings, hyperparams = shipped_arguments(args.algo, algo_class, ENV_ID)
     budget = args.budget or settings["n_timesteps"]
-    env = make_vec_env(ENV_ID, n_envs=settings["n_envs"], seed=args.seed)
-    model = algo(settings["policy"], env, seed=args.seed, **hyperparams)
+    wrapper = settings.get("env_wrapper")
+    env = make_vec_env(ENV_ID, n_envs=settings["n_envs"], seed=args.seed, wrapper_class=wrapper)
+    model = algo_class(settings["policy"], env, seed=args.seed, **hyperparams)
+    transfer = hasattr(model, "configure_router")
+    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=args.seed, wrapper_class=wrapper, env_kwargs={"render_mode": "ansi"})
     solved = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_RETURN - 0.1)
-    evaluation = EvalCallback(Monitor(gym.make(ENV_ID)), callback_on_new_best=solved, eval_freq=1_000,
-                              n_eval_episodes=1, verbose=0)
-    print(f"Training {args.algo.upper()} on {ENV_ID} (two robots, one doorway), hyperparameters from "
-          f"hyperparams/{args.algo}.yml, at most {budget:,} steps:")
+    evaluation = RoutedEvalCallback(
+        eval_env, callback_on_new_best=solved, eval_freq=max(1_000 // settings["n_envs"], 1), n_eval_episodes=1, verbose=0
+    )
+    name = args.algo.upper().replace("_", "-")
+    print(f"Training {name} on {ENV_ID} (two robots, one doorway), hyperparameters from hyperparams/{args.algo}.yml"
+          f"{', experts from zoo/experts' if transfer else ''}, at most {budget:,} steps:")  # fmt: skip
     model.learn(budget, callback=evaluation, progress_bar=True)
 
-    team_return, length, frames = greedy_episode(lambda obs: model.predict(obs, deterministic=True)[0])
-    random_space = gym.make(ENV_ID).action_space
-    random_space.seed(args.seed)
-    random_returns = [greedy_episode(lambda obs: random_space.sample(), seed)[0] for seed in range(100)]
+    if transfer:
+        model.configure_router(eval_env)
+    team_return, length, routed, frames = play(model, eval_env)
+    random_env = gym.make(ENV_ID)
+    random_env.action_space.seed(args.seed)
+    random_returns = []
+    for seed in range(100):
+        random_env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = random_env.step(random_env.action_space.sample())
+            total, done = total + reward, terminated or truncated
+        random_returns.append(total)
 
-    print(f"\nGreedy {args.algo.upper()} episode, first and last frames (1, 2: robots; a, b: their goals):")
+    print(f"\nGreedy {name} episode, first and last frames (1, 2: robots; a, b: their goals):")
     print(frames[0], "\n", frames[-1], sep="")
     verdict = "solved" if team_return == OPTIMAL_RETURN else "not solved"
     print(f"\n  greedy team return: {team_return:.0f} of {OPTIMAL_RETURN:.0f} ({verdict}), episode length {length}")
-    print(f"  training steps taken: {model.num_timesteps:,}")
+    print(f"  training steps taken: {model.num_timesteps:,}" + (f" (the first {model.nsr_steps:,} fit the NSR model)" if transfer else ""))
+    if transfer:
+        print(f"  routed steps (experts acting): {100 * model.routed_fraction:.0f}% of the agents' steps in training "
+              f"after the NSR phase, {100 * routed:.0f}% of the greedy episode's steps")  # fmt: skip
+        from zoo.similarity import write_similarity
+
+        picture = write_similarity(model, ENV_ID, args.figures)
+        print(f"  similarity picture (D per cell for each robot, the paper's Figure 5a): {picture}")
     print(f"  random team, 100 episodes: {np.mean(random_returns):.1f} +- {np.std(random_returns):.1f}")
 
 

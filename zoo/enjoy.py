@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 from pathlib import Path
@@ -13,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE
 from zoo.hyperparams import UsageError
 from zoo.train import Parser, StoreDict
 
@@ -32,6 +34,7 @@ def get_parser() -> Parser:
     add("--no-render", action="store_true", default=False, help="do not render")
     add("--env-kwargs", nargs="+", action=StoreDict, help="keyword arguments of gym.make (k:v ...), over config.yml's")
     add("--device", default="auto", help="PyTorch device")
+    add("--expert-dir", default=None, help="folder of the experts and opponents (default: the shipped zoo/experts)")
     add("--gym-packages", nargs="+", default=[], help="modules to import first (that register envs or algos)")
     return parser
 
@@ -94,6 +97,13 @@ def play(args: Any) -> list[tuple[float, int]]:
         check_for_correct_spaces(env, model.observation_space, model.action_space)
     except Exception as exc:
         raise UsageError(f"cannot play {str(path)!r} on {args.env}: {exc}") from None
+    if hasattr(model, "configure_router"):  # NSR-VFT: play the routed policy, as in training and evaluation
+        try:
+            model.configure_router(EnvMethods(env))
+            mode = env.get_wrapper_attr("mode")
+        except Exception as exc:  # no NSRRouter in the config's env_wrapper
+            raise UsageError(f"cannot route {str(path)!r} on {args.env} (env_wrapper {config.get('env_wrapper')!r}): {exc}") from None
+        print(f"Router: mode {mode!r}, tau {env.get_wrapper_attr('tau')}, rule {env.get_wrapper_attr('rule')!r}")
 
     print(f"Playing {path} on {args.env} for {args.n_timesteps} steps")
     frames, episodes = [], []
@@ -128,6 +138,16 @@ def play(args: Any) -> list[tuple[float, int]]:
     return episodes
 
 
+class EnvMethods:
+    """A Gymnasium env seen through the one ``VecEnv`` method a model's ``configure_router`` calls."""
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        return [self.env.get_wrapper_attr(method_name)(*method_args, **method_kwargs)]
+
+
 def write_gif(frames: list[np.ndarray], path: Path, fps: float) -> None:
     from PIL import Image
 
@@ -141,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch as th
 
     th.set_num_threads(1)
+    if args.expert_dir:
+        os.environ[EXPERT_DIR_VARIABLE] = args.expert_dir
     try:
         play(args)
     except UsageError as exc:

@@ -26,9 +26,9 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from sb3_nsr.envs import SOURCE_IDS, TEAM_IDS
+from sb3_nsr.envs import OPPONENT_IDS, SOURCE_IDS, TEAM_IDS
 from zoo import hyperparams as hp
-from zoo.callbacks import TrialEvalCallback
+from zoo.callbacks import RoutedEvalCallback, TrialEvalCallback
 from zoo.hyperparams import UsageError
 from zoo.hyperparams_opt import merge
 from zoo.registry import ALGOS, AlgoEntry
@@ -47,7 +47,7 @@ def check_env_id(env_id: str) -> None:
     import sb3_nsr  # noqa: F401
 
     if env_id not in gym.registry:
-        raise UsageError(f"unknown env {env_id!r} (ours: {', '.join([*TEAM_IDS, *SOURCE_IDS])})")
+        raise UsageError(f"unknown env {env_id!r} (ours: {', '.join([*TEAM_IDS, *SOURCE_IDS, *OPPONENT_IDS])})")
 
 
 def get_algo(name: str) -> AlgoEntry:
@@ -232,7 +232,9 @@ class ExperimentManager:
         eval_env = None
         if args.eval_freq > 0:
             eval_env = self.create_envs(args.n_eval_envs, eval_env=True)
-            callbacks.append(EvalCallback(
+            # NSR models: the eval env's routers get the model's NSR networks and route mode before each evaluation.
+            eval_class = RoutedEvalCallback if hasattr(model, "configure_router") else EvalCallback
+            callbacks.append(eval_class(
                 eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // self.n_envs, 1),
                 best_model_save_path=str(save_path), log_path=str(save_path), deterministic=True, verbose=args.verbose,
             ))  # fmt: skip

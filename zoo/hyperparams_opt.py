@@ -37,6 +37,42 @@ def sample_qmix_params(trial: optuna.Trial) -> dict[str, Any]:
     return params
 
 
+# ------------------------------------------------------------------------------------ the transfer methods
+# Their phase budgets (nsr_steps, pretrain_steps) and delta / pretrain_epsilon stay as the yaml entry has them.
+def _nsr_space(trial: optuna.Trial, params: dict[str, Any]) -> dict[str, Any]:
+    """NSR-VFT's own: the similarity threshold ``nsr_tau`` (the paper's tau; ``tau`` is SB3's soft-update
+    coefficient) and the window ``n_step`` of the N-step returns."""
+    params["nsr_tau"] = trial.suggest_float("nsr_tau", 0.1, 10.0, log=True)
+    params["n_step"] = trial.suggest_categorical("n_step", [1, 2, 3, 5, 10])
+    return params
+
+
+def _dvft_space(trial: optuna.Trial, params: dict[str, Any]) -> dict[str, Any]:
+    """DVFT's own: ``alpha``, the weight of the distillation term during pre-training."""
+    params["alpha"] = trial.suggest_float("alpha", 0.0, 1.0)
+    return params
+
+
+def sample_nsr_vdn_params(trial: optuna.Trial) -> dict[str, Any]:
+    """VDN's space plus ``nsr_tau`` and ``n_step``."""
+    return _nsr_space(trial, sample_vdn_params(trial))
+
+
+def sample_nsr_qmix_params(trial: optuna.Trial) -> dict[str, Any]:
+    """QMIX's space plus ``nsr_tau`` and ``n_step``."""
+    return _nsr_space(trial, sample_qmix_params(trial))
+
+
+def sample_dvft_vdn_params(trial: optuna.Trial) -> dict[str, Any]:
+    """VDN's space plus ``alpha``."""
+    return _dvft_space(trial, sample_vdn_params(trial))
+
+
+def sample_dvft_qmix_params(trial: optuna.Trial) -> dict[str, Any]:
+    """QMIX's space plus ``alpha``."""
+    return _dvft_space(trial, sample_qmix_params(trial))
+
+
 def merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
     """``base`` updated with ``update``, nested mappings merged (``policy_kwargs.mixer_kwargs``)."""
     out = dict(base)

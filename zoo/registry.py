@@ -15,7 +15,7 @@ from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_nsr import QMIX, VDN
+from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
 from sb3_nsr.common.policies import check_team_spaces
 from sb3_nsr.common.value_decomposition import ValueDecomposition
 from zoo import hyperparams_opt
@@ -69,3 +69,8 @@ def register_algo(
 register_algo("dqn", DQN, hyperparams_opt.sample_dqn_params)
 register_algo("vdn", VDN, hyperparams_opt.sample_vdn_params)
 register_algo("qmix", QMIX, hyperparams_opt.sample_qmix_params)
+# The transfer methods (sb3_nsr.transfer): their env must run under wrappers.NSRRouter (the yaml's env_wrapper).
+register_algo("nsr_vdn", NSRVDN, hyperparams_opt.sample_nsr_vdn_params)
+register_algo("nsr_qmix", NSRQMIX, hyperparams_opt.sample_nsr_qmix_params)
+register_algo("dvft_vdn", DVFTVDN, hyperparams_opt.sample_dvft_vdn_params)
+register_algo("dvft_qmix", DVFTQMIX, hyperparams_opt.sample_dvft_qmix_params)

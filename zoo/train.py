@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Any, NoReturn
 
+from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE
 from zoo.hyperparams import UsageError, parse_cli_value
 
 
@@ -57,6 +59,7 @@ def get_parser() -> argparse.ArgumentParser:
     add("-params", "--hyperparams", nargs="+", action=StoreDict, help="override hyperparameters (k:v ...)")
     add("--env-kwargs", nargs="+", action=StoreDict, help="keyword arguments of gym.make (k:v ...)")
     add("-conf", "--conf-file", default=None, help="yaml file instead of hyperparams/<algo>.yml")
+    add("--expert-dir", default=None, help="folder of the experts and opponents (default: the shipped zoo/experts)")
     add("--gym-packages", nargs="+", default=[], help="modules to import first (that register envs or algos)")
     add("-optimize", "--optimize-hyperparameters", action="store_true", default=False, help="tune with Optuna")
     add("--n-trials", type=int, default=500, help="Optuna trials of this worker")
@@ -77,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     import torch as th
 
     th.set_num_threads(args.num_threads)
+    if args.expert_dir:
+        # An environment variable reaches the tasks built in SubprocVecEnv workers too.
+        os.environ[EXPERT_DIR_VARIABLE] = args.expert_dir
     try:
         for module in args.gym_packages:
             try:

@@ -16,13 +16,12 @@ from stable_baselines3.common.utils import LinearSchedule, polyak_update
 from torch.nn import functional as F
 
 from sb3_nsr.common.policies import TeamQNetwork, TeamQPolicy, check_team_spaces
+from wrappers.nsr_router import EXECUTED_ACTION_KEY
 
 SelfValueDecomposition = TypeVar("SelfValueDecomposition", bound="ValueDecomposition")
 
 LOSSES = {"mse": F.mse_loss, "huber": F.smooth_l1_loss}
 
-#: ``info`` key under which a wrapper reports the joint action actually executed (DESIGN.md contract 6).
-EXECUTED_ACTION_KEY = "executed_action"
 
 
 class ValueDecomposition(OffPolicyAlgorithm):
@@ -193,22 +192,27 @@ class ValueDecomposition(OffPolicyAlgorithm):
         next_team_value = self.q_net_target.mix(next_chosen, next_observations["state"])
         return rewards + (1 - dones) * self.gamma * next_team_value
 
+    def chosen_agent_values(self, observations: dict[str, th.Tensor], actions: th.Tensor) -> th.Tensor:
+        """``Q_i(o_i, a_i)`` (batch, n_agents) of the joint actions (batch, n_agents)."""
+        return self.q_net(observations["obs"]).gather(2, actions.long().unsqueeze(2)).squeeze(2)
+
     def team_value(self, observations: dict[str, th.Tensor], actions: th.Tensor) -> th.Tensor:
         """``Q_tot(s, a)`` (batch, 1) of the joint actions (batch, n_agents) in a batch of observations."""
-        agent_values = self.q_net(observations["obs"])
-        chosen = agent_values.gather(2, actions.long().unsqueeze(2)).squeeze(2)
-        return self.q_net.mix(chosen, observations["state"])
+        return self.q_net.mix(self.chosen_agent_values(observations, actions), observations["state"])
+
+    def compute_loss(self, replay_data: Any) -> th.Tensor:
+        """The loss of one minibatch: ``Q_tot`` against its TD target (subclasses add terms)."""
+        target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones)
+        return LOSSES[self.loss](self.team_value(replay_data.observations, replay_data.actions), target)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        loss_fn = LOSSES[self.loss]
 
         losses = []
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones)
-            loss = loss_fn(self.team_value(replay_data.observations, replay_data.actions), target)
+            loss = self.compute_loss(replay_data)
             losses.append(loss.item())
 
             self.policy.optimizer.zero_grad()

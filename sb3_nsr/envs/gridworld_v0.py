@@ -72,7 +72,9 @@ than its goal and the other robot's start, drawn with the env's seeded generator
 (``None``, ``"rgb_array"``: ``(16 H, 16 W, 3)`` ``uint8``, ``"ansi"``: the board as text).
 
 ``reset(options={"positions": {"robot_1": (row, col), ...}})`` puts the listed robots on the given floor cells
-(not on their own goal, not two on one cell); robots not listed start as usual. Other option keys are ignored.
+(not on their own goal, not two on one cell); robots not listed start as usual. ``options={"random_starts": True}``
+draws the unlisted robots' starts as ``random_starts`` does, for this episode only (the NSR phase of the transfer
+methods uses it to see every cell). Other option keys are ignored.
 
 BFS distances to a goal, which ignore the other robot: :meth:`GridWorldEnv.distance`,
 :meth:`GridWorldEnv.goal_distances`, and the module-level :func:`shortest_path_length` and :func:`bfs_distances`.
@@ -376,12 +378,14 @@ class GridWorldEnv(ParallelEnv):
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        positions = self._placed_positions((options or {}).get("positions") or {})
+        options = options or {}
+        positions = self._placed_positions(options.get("positions") or {})
+        random_starts = bool(options.get("random_starts", self.random_starts))
         taken = set(positions.values())
         for robot in self.possible_agents:
             if robot in positions:
                 continue
-            if self.random_starts:
+            if random_starts:
                 candidates = self._start_candidates[robot]
                 candidates = candidates[~np.isin(candidates, list(taken))] if taken else candidates
                 cell = int(candidates[self._rng.integers(len(candidates))])

@@ -47,12 +47,20 @@ Observations (images, ``Box(0, 255, (C, H, W), uint8)``, one channel per feature
 
 Pac-Man's policies (``pacman_policy``)
 --------------------------------------
-* ``"scripted"`` (default): with probability ``pacman_epsilon`` a uniformly random action; otherwise, if a
+* ``"dqn"`` (default): the shipped DQN Pac-Man, trained on ``PacManPlayer-v0`` (below) and played greedily
+  (read by :class:`sb3_nsr.envs.opponents.GreedyQPolicy`); ``pacman_epsilon`` does not apply to it.
+* ``"scripted"``: with probability ``pacman_epsilon`` a uniformly random action; otherwise, if a
   ghost is within maze distance ``flee_radius``, the move (Stop included) maximising the maze distance to the
   nearest ghost, else a move along a shortest path to the nearest pellet. Ties are broken at random (seeded).
 * ``"random"``: a uniformly random action.
 * a callable ``policy(pacman_observation: np.ndarray, rng: np.random.Generator) -> int``, called with
   :meth:`PacManEnv.pacman_observation` on the steps where Pac-Man moves.
+
+Pac-Man's own task
+------------------
+:class:`PacManPlayerEnv` (id ``PacManPlayer-v0``) turns the roles round: Pac-Man learns (``+1`` a pellet,
+``-10`` when caught) among scripted chasing ghosts (:func:`scripted_ghost_action`), under the same rules,
+slowness included. The DQN trained there is the default ``pacman_policy`` of the ghosts' tasks.
 
 Maze layouts
 ------------
@@ -93,6 +101,10 @@ from pettingzoo import ParallelEnv
 
 from sb3_nsr.envs.grid_layout import cells_of, distance_matrix, floor_index, move_table, read_grid
 from sb3_nsr.envs.grid_layout import EAST, NORTH, SOUTH, STOP, WEST  # noqa: F401  (part of this API)
+from sb3_nsr.envs.opponents import shipped_policy
+
+# The shipped Pac-Man: trained on this id, see PacManPlayerEnv.
+PACMAN_ENV_ID = "PacManPlayer-v0"
 
 _FAR = 1 << 14  # farther than any maze distance (int16 distances)
 
@@ -191,7 +203,8 @@ class PacManEnv(ParallelEnv):
     :param layout: a maze as text (see the module docstring); overrides ``maze``
     :param num_ghosts: number of learning ghosts; ``1`` gives the single-ghost source task
     :param max_steps: step limit; reaching it truncates the episode
-    :param pacman_policy: ``"scripted"``, ``"random"`` or a callable ``(pacman_observation, rng) -> int``
+    :param pacman_policy: ``"dqn"`` (the shipped DQN Pac-Man), ``"scripted"``, ``"random"`` or a callable
+        ``(pacman_observation, rng) -> int``
     :param pacman_speed: probability that Pac-Man moves on a step (otherwise it stays)
     :param flee_radius: maze distance to the nearest ghost at which the scripted Pac-Man flees
     :param pacman_epsilon: probability that the scripted Pac-Man takes a random action
@@ -216,7 +229,7 @@ class PacManEnv(ParallelEnv):
         layout: str | None = None,
         num_ghosts: int = 2,
         max_steps: int = 100,
-        pacman_policy: str | Callable[[np.ndarray, np.random.Generator], int] = "scripted",
+        pacman_policy: str | Callable[[np.ndarray, np.random.Generator], int] = "dqn",
         pacman_speed: float = 0.9,
         flee_radius: int = 2,
         pacman_epsilon: float = 0.1,
@@ -237,8 +250,8 @@ class PacManEnv(ParallelEnv):
             raise ValueError(f"pacman_speed must be in [0, 1], got {pacman_speed}")
         if not 0.0 <= pacman_epsilon <= 1.0:
             raise ValueError(f"pacman_epsilon must be in [0, 1], got {pacman_epsilon}")
-        if not (callable(pacman_policy) or pacman_policy in ("scripted", "random")):
-            raise ValueError(f"pacman_policy must be 'scripted', 'random' or a callable, got {pacman_policy!r}")
+        if not (callable(pacman_policy) or pacman_policy in ("dqn", "scripted", "random")):
+            raise ValueError(f"pacman_policy must be 'dqn', 'scripted', 'random' or a callable, got {pacman_policy!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
 
@@ -281,12 +294,17 @@ class PacManEnv(ParallelEnv):
         self._n_pellets = int(self._pellets.sum())
         self._steps = 0
         self._captured = False
+        #: Pellets Pac-Man has eaten in the current episode (read by :class:`PacManPlayerEnv` for its reward).
+        self.pellets_eaten = 0
         self._rng_buffer: list[float] = []
         self._rng_pos = 0
         self.np_random: np.random.Generator | None = None
 
         self.state_space = spaces.Box(0, 255, (3 + self.num_ghosts, h, w), dtype=np.uint8)
         self.pacman_observation_space = spaces.Box(0, 255, (4, h, w), dtype=np.uint8)
+        if self.pacman_policy == "dqn":
+            self.pacman_policy = shipped_policy(PACMAN_ENV_ID, normalize_images=True)
+            self.pacman_policy.check_observation_space(self.pacman_observation_space, "pacman_policy='dqn'")
 
     # ------------------------------------------------------------------ spaces
     @functools.lru_cache(maxsize=None)
@@ -433,6 +451,7 @@ class PacManEnv(ParallelEnv):
         self._sync_frame()
         self._steps = 0
         self._captured = False
+        self.pellets_eaten = 0
         self.agents = self.possible_agents[:]
         return self._observe()
 
@@ -469,6 +488,7 @@ class PacManEnv(ParallelEnv):
                 self._pellets[pac] = False
                 frame[1, self._rows[pac], self._cols[pac]] = 0
                 self._n_pellets -= 1
+                self.pellets_eaten += 1
                 if self._n_pellets == 0:
                     # Maze cleared: every pellet comes back (see the module docstring for why).
                     self._pellets = self.maze.pellets.copy()
@@ -543,3 +563,152 @@ class PacManEnv(ParallelEnv):
 
     def close(self) -> None:
         pass
+
+
+# ---------------------------------------------------------------------------------------------------- Pac-Man's task
+CAUGHT_REWARD = -10.0
+PELLET_REWARD = 1.0
+
+
+def scripted_ghost_action(
+    maze: Any, ghost: int, pacman: int, epsilon: float, uniform: Callable[[], float]
+) -> int:
+    """
+    The scripted ghost of :class:`PacManPlayerEnv`: with probability ``epsilon`` a uniformly random action
+    (``Stop`` included), otherwise a move along a shortest maze path towards Pac-Man (BFS distances), ties
+    between equally short moves broken at random.
+
+    :param maze: the maze of an env (``env.maze``)
+    :param ghost: the ghost's cell, as a floor index (``env.maze.index[row, col]``)
+    :param pacman: Pac-Man's cell, as a floor index
+    :param epsilon: probability of a random action
+    :param uniform: source of uniforms in ``[0, 1)``, for example ``np.random.default_rng(0).random``
+    :return: an action in ``[0, 5)``
+    """
+    if uniform() < epsilon:
+        return min(int(uniform() * 5), 4)
+    dist = maze.dist_list
+    scores = [dist[o][pacman] for o in maze.next_list[ghost][:4]]
+    best = min(scores)
+    candidates = [a for a in range(4) if scores[a] == best]
+    if len(candidates) == 1:
+        return candidates[0]
+    return candidates[min(int(uniform() * len(candidates)), len(candidates) - 1)]
+
+
+class PacManPlayerEnv(gymnasium.Env):
+    """
+    Pac-Man's own task: Pac-Man is the single learner and eats pellets while ``num_ghosts`` scripted ghosts
+    chase it. The DQN trained here (id ``PacManPlayer-v0``) is meant to drive Pac-Man in the ghosts' tasks
+    (the paper's Section 4.3 uses "a pre-trained pacman controller by Deep Q-Network").
+
+    The world is a :class:`PacManEnv` inside, so the rules are exactly those of the team task (maze, moves,
+    capture, pellets coming back when the maze is cleared, ``max_steps`` truncation). In particular Pac-Man's
+    slowness stays: on each step it moves only with probability ``pacman_speed`` (default 0.9, as in the team
+    task), whatever action it chose, so that the DQN Pac-Man is trained under the same dynamics it will face
+    among the learning ghosts.
+
+    What Pac-Man is trained against: every ghost follows :func:`scripted_ghost_action`, i.e. with probability
+    ``ghost_epsilon`` a uniformly random action, otherwise a move along a shortest maze path towards Pac-Man
+    (ties at random). Measured on ``"maze1"`` with two ghosts (100 seeded episodes, at most 100 steps each):
+    ghosts that always chase (``ghost_epsilon = 0``) catch even the scripted Pac-Man of the team task in every
+    episode (mean length 19 steps), so little could be learned but dying late; at the default
+    ``ghost_epsilon = 0.5`` a uniformly random Pac-Man is caught in every episode (mean 4.9 pellets, mean
+    length 23 steps), the scripted Pac-Man in 83% (mean 35 pellets, mean length 54), and an SB3 ``DQN``
+    trained for 200,000 steps survives 21% of the episodes with 42 pellets on average.
+
+    Rewards, every step:
+
+    ==========================  ==========================================
+    situation after a step      reward
+    ==========================  ==========================================
+    each pellet eaten           ``+1``
+    caught by a ghost           ``-10`` (added; the episode terminates)
+    otherwise                   ``0``
+    ==========================  ==========================================
+
+    An episode without capture is truncated (not terminated) after ``max_steps`` steps.
+
+    Spaces: observation :meth:`PacManEnv.pacman_observation` (``Box(0, 255, (4, H, W), uint8)``: walls,
+    pellets, Pac-Man, all ghosts), action ``Discrete(5)`` (``0 North, 1 South, 2 East, 3 West, 4 Stop``).
+    ``info["pellets_eaten"]`` counts the pellets eaten so far in the episode. ``reset(options=...)`` takes the
+    options of :meth:`PacManEnv.reset` (``"pacman"``, ``"ghosts"``, ``"pellets"``) to build situations.
+
+    :param maze: name of a built-in maze (``"maze1"``, ``"maze2"``), used when ``layout`` is ``None``
+    :param layout: a maze as text (see the module docstring); overrides ``maze``
+    :param num_ghosts: number of scripted ghosts
+    :param ghost_epsilon: probability that a ghost takes a uniformly random action on a step
+    :param max_steps: step limit; reaching it truncates the episode
+    :param pacman_speed: probability that Pac-Man moves on a step (otherwise it stays)
+    :param ghost_starts: start of each ghost among the layout's ``G`` cells (see :class:`PacManEnv`)
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"ansi"``
+    """
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 8}
+
+    def __init__(
+        self,
+        maze: str = "maze1",
+        layout: str | None = None,
+        num_ghosts: int = 2,
+        ghost_epsilon: float = 0.5,
+        max_steps: int = 100,
+        pacman_speed: float = 0.9,
+        ghost_starts: Sequence[int] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if not 0.0 <= ghost_epsilon <= 1.0:
+            raise ValueError(f"ghost_epsilon must be in [0, 1], got {ghost_epsilon}")
+        self._action = STOP
+        self.world = PacManEnv(
+            maze=maze,
+            layout=layout,
+            num_ghosts=num_ghosts,
+            max_steps=max_steps,
+            pacman_policy=self._pacman_action,
+            pacman_speed=pacman_speed,
+            ghost_starts=ghost_starts,
+            render_mode=render_mode,
+        )
+        self.ghost_epsilon = float(ghost_epsilon)
+        self.render_mode = render_mode
+        self.observation_space = self.world.pacman_observation_space
+        self.action_space = spaces.Discrete(5)
+
+    def _pacman_action(self, observation: np.ndarray, rng: np.random.Generator) -> int:
+        return self._action
+
+    def ghost_actions(self) -> dict[str, int]:
+        """The scripted ghosts' actions in the current situation (draws from the env's seeded generator)."""
+        world = self.world
+        maze, pac, eps, uniform = world.maze, world._pac, self.ghost_epsilon, world._uniform
+        return {
+            agent: scripted_ghost_action(maze, g, pac, eps, uniform)
+            for agent, g in zip(world.possible_agents, world._ghosts)
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.world.reset(seed=seed, options=options)
+        return self.world.pacman_observation(), {"pellets_eaten": 0}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        world = self.world
+        if not world.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        if not 0 <= action < 5 or action != int(action):
+            raise ValueError(f"Pac-Man's action must be an int in [0, 5), got {action!r}")
+        self._action = int(action)
+        eaten = world.pellets_eaten
+        _, _, terminations, truncations, _ = world.step(self.ghost_actions())
+        agent = world.possible_agents[0]
+        captured, truncated = bool(terminations[agent]), bool(truncations[agent])
+        eaten = world.pellets_eaten - eaten
+        reward = PELLET_REWARD * eaten + (CAUGHT_REWARD if captured else 0.0)
+        return world.pacman_observation(), float(reward), captured, truncated, {"pellets_eaten": world.pellets_eaten}
+
+    def render(self) -> np.ndarray | str | None:
+        return self.world.render()
+
+    def close(self) -> None:
+        self.world.close()

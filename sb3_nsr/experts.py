@@ -1,0 +1,84 @@
+"""Loading the single-agent experts of a team task (DESIGN.md contract 5)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+from stable_baselines3 import DQN
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_nsr.envs import EXPERT_SOURCE_IDS
+from sb3_nsr.envs.opponents import model_path
+
+
+def load_experts(team_env_id_or_env: str | gym.Env | VecEnv, path: str | Path | None = None) -> list[DQN]:
+    """
+    One SB3 ``DQN`` expert per learning agent of a team task, in agent order: for agent ``i``, the policy
+    trained on its source task ``M_i`` (``sb3_nsr.envs.EXPERT_SOURCE_IDS``), read from
+    ``<path>/<source-id>/<source-id>.zip``. Agents that share a source task share one loaded model.
+
+    Each expert is checked against its agent's local view: its observation space must equal the task's
+    ``local_observation_space(agent)`` and its action space the agent's action space.
+
+    :param team_env_id_or_env: a team id (``"GridWorldMap1-v0"``) or an env made from one (a Gymnasium env or
+        an SB3 ``VecEnv``); an env is checked against its own task's spaces
+    :param path: the folder holding the experts; ``None`` for the shipped ones (``zoo/experts``, or
+        ``$SB3_NSR_EXPERT_DIR``)
+    :return: the experts, one per agent of ``possible_agents``
+    :raises FileNotFoundError: an expert's zip is missing (the message names the agent and the file)
+    :raises ValueError: an unknown task, a zip that cannot be loaded, or an expert whose spaces do not match
+        (the message names the agent, what was expected and what was found)
+    """
+    team_id, task = _team_task(team_env_id_or_env)
+    loaded: dict[Path, DQN] = {}
+    experts = []
+    for agent in task.possible_agents:
+        source_id = EXPERT_SOURCE_IDS[team_id][agent]
+        file = model_path(source_id, path)
+        if file not in loaded:
+            loaded[file] = _load_checked(file, agent, source_id, task)
+        experts.append(loaded[file])
+    return experts
+
+
+def _team_task(team_env_id_or_env: str | gym.Env | VecEnv):
+    """The team id and the PettingZoo task behind it."""
+    if isinstance(team_env_id_or_env, str):
+        team_id, env = team_env_id_or_env, None
+    elif isinstance(team_env_id_or_env, VecEnv):
+        # Spaces are those of the registered task; a VecEnv's workers may live in other processes.
+        spec = team_env_id_or_env.get_attr("spec", indices=[0])[0]
+        team_id, env = (spec.id if spec else None), None
+    else:
+        spec = team_env_id_or_env.spec or team_env_id_or_env.unwrapped.spec
+        team_id, env = (spec.id if spec else None), team_env_id_or_env
+    if team_id not in EXPERT_SOURCE_IDS:
+        raise ValueError(
+            f"No experts are defined for {team_id!r}: team tasks with experts are {sorted(EXPERT_SOURCE_IDS)}"
+        )
+    if env is None:
+        env = gym.make(team_id)
+    return team_id, env.unwrapped.parallel_env
+
+
+def _load_checked(file: Path, agent: str, source_id: str, task) -> DQN:
+    if not file.is_file():
+        raise FileNotFoundError(
+            f"No expert for {agent}: expected a DQN trained on {source_id} at {file} "
+            "(`python -m zoo.train_experts` trains them; `--expert-dir` / `path=` choose another folder)"
+        )
+    try:
+        expert = DQN.load(file, device="cpu")
+    except Exception as error:  # a zip SB3 cannot read fails in many ways (zipfile, pickle, torch, json)
+        raise ValueError(f"The expert for {agent} at {file} could not be loaded as an SB3 DQN: {error}") from error
+    for what, expected, found in (
+        ("observation space", task.local_observation_space(agent), expert.observation_space),
+        ("action space", task.action_space(agent), expert.action_space),
+    ):
+        if expected != found:
+            raise ValueError(
+                f"The expert for {agent} at {file} does not fit the agent's local view: "
+                f"expected {what} {expected}, found {found}"
+            )
+    return expert

@@ -1,0 +1,18 @@
+"""The paper's transfer methods on VDN and QMIX: DVFT (Section 3.1) and NSR-VFT (Section 3.2)."""
+
+from sb3_nsr.transfer.dvft import DVFTQMIX, DVFTVDN, DirectValueTransfer
+from sb3_nsr.transfer.nsr import NSRCollector, NSRModel, n_step_returns, nsr_distance
+from sb3_nsr.transfer.nsr_vft import NSRQMIX, NSRVDN, NSRValueTransfer
+
+__all__ = [
+    "DVFTQMIX",
+    "DVFTVDN",
+    "DirectValueTransfer",
+    "NSRCollector",
+    "NSRModel",
+    "NSRQMIX",
+    "NSRVDN",
+    "NSRValueTransfer",
+    "n_step_returns",
+    "nsr_distance",
+]

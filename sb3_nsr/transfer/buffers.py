@@ -1,0 +1,65 @@
+"""A replay buffer that also keeps the experts' q-values of the executed actions (DVFT's distillation targets)."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.common.vec_env import VecNormalize
+
+#: ``info`` key of ``q_i(s_i, executed a_i)`` per agent, reported by :class:`wrappers.NSRRouter`.
+EXPERT_Q_KEY = "expert_q_executed"
+
+
+class ExpertQReplayBufferSamples(NamedTuple):
+    observations: dict[str, th.Tensor]
+    actions: th.Tensor
+    next_observations: dict[str, th.Tensor]
+    dones: th.Tensor
+    rewards: th.Tensor
+    expert_q_values: th.Tensor  # (batch, n_agents), NaN where no expert acted
+
+
+class ExpertQDictReplayBuffer(DictReplayBuffer):
+    """
+    SB3's ``DictReplayBuffer`` plus, per transition, the experts' q-values of the executed joint action
+    (``info["expert_q_executed"]``; NaN when the info has none).
+    """
+
+    def __init__(self, buffer_size: int, observation_space, action_space, *args: Any, **kwargs: Any) -> None:
+        super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
+        self.expert_q_values = np.full((self.buffer_size, self.n_envs, self.action_dim), np.nan, dtype=np.float32)
+
+    def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
+        for env_index, info in enumerate(infos):
+            self.expert_q_values[self.pos, env_index] = info.get(EXPERT_Q_KEY, np.nan)
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> ExpertQReplayBufferSamples:  # type: ignore[override]
+        upper_bound = self.buffer_size if self.full else self.pos
+        batch_indices = np.random.randint(0, upper_bound, size=batch_size)
+        env_indices = np.random.randint(0, self.n_envs, size=batch_size)
+        # One draw of (transition, env) pairs serves both SB3's fields and the expert q-values.
+        samples: DictReplayBufferSamples = self._samples_at(batch_indices, env_indices, env)
+        expert_q = self.to_torch(self.expert_q_values[batch_indices, env_indices])
+        return ExpertQReplayBufferSamples(
+            samples.observations, samples.actions, samples.next_observations, samples.dones, samples.rewards, expert_q
+        )
+
+    def _samples_at(self, batch_indices: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> DictReplayBufferSamples:
+        def observations(storage: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
+            raw = {key: value[batch_indices, env_indices] for key, value in storage.items()}
+            return {key: self.to_torch(value) for key, value in self._normalize_obs(raw, env).items()}
+
+        # SB3's convention: a time-limit truncation is not a termination (the target bootstraps through it).
+        dones = self.dones[batch_indices, env_indices] * (1 - self.timeouts[batch_indices, env_indices])
+        return DictReplayBufferSamples(
+            observations=observations(self.observations),
+            actions=self.to_torch(self.actions[batch_indices, env_indices].reshape(len(batch_indices), -1)),
+            next_observations=observations(self.next_observations),
+            dones=self.to_torch(dones.reshape(-1, 1)),
+            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_indices, env_indices].reshape(-1, 1), env)),
+        )

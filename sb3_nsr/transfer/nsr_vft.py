@@ -1,0 +1,259 @@
+"""NSR-based value function transfer (the paper's Section 3.2, Algorithm 2) on VDN and QMIX."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+
+from sb3_nsr.common.policies import TeamQPolicy
+from sb3_nsr.qmix import QMIX
+from sb3_nsr.qmix.policies import QMIXPolicy
+from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel
+from sb3_nsr.transfer.routed import RoutedTeam
+from sb3_nsr.vdn import VDN
+from sb3_nsr.vdn.policies import VDNPolicy
+from wrappers.nsr_router import RULES
+
+
+class NSRValueTransfer(RoutedTeam):
+    """
+    NSR-VFT: learn where the team task differs from the agents' source tasks, and let the experts act
+    everywhere else.
+
+    1. **NSR phase** (Algorithm 2, lines 1-12), the first ``nsr_steps`` env steps: each agent executes its
+       expert's greedy action with probability ``delta``, otherwise a random one; every finished episode gives
+       each agent's N-step returns of its own reward (``nsr_target``, see :mod:`sb3_nsr.transfer.nsr`), and at
+       the end of the phase the NSR networks ``R(s_i; psi_i)`` are fitted to them. The team does not learn yet.
+    2. **Routed learning** (lines 13-21): :class:`wrappers.NSRRouter` computes
+       ``D(s_i) = |R(s_i) - q_i(s_i, pi_i(s_i))|``; where ``max_i D(s_i) <= nsr_tau`` (``routing_rule="joint"``) the
+       experts' greedy actions are executed, elsewhere the team's. The replay buffer holds the executed actions,
+       so the team learns from the routed steps too. ``nsr/routed_fraction`` and the distribution of ``D``
+       (``nsr/distance_*``) are logged.
+
+    The NSR steps count toward ``total_timesteps``, as in the paper; the NSR model is saved with the team.
+
+    Constructor arguments are VDN's and QMIX's (DQN's order, see
+    :class:`sb3_nsr.common.value_decomposition.ValueDecomposition`; ``tau`` is SB3's soft-update coefficient
+    there), with NSR-VFT's after ``loss``:
+
+    :param nsr_tau: the paper's similarity threshold tau: the experts act where ``D <= nsr_tau``
+    :param n_step: N, the window of the N-step returns
+    :param delta: probability that an agent follows its expert during the NSR phase
+    :param nsr_steps: env steps of the NSR phase
+    :param nsr_target: ``"bootstrapped"`` (default, measured in ``BENCHMARKS.md``) or ``"literal"``
+    :param routing_rule: ``"joint"`` (the paper's) or ``"per_agent"`` (each agent follows its expert where its
+        own ``D`` is small)
+    :param nsr_kwargs: the NSR networks and their fit: ``net_arch`` ([64, 64]), ``n_epochs`` (20),
+        ``batch_size`` (256), ``learning_rate`` (1e-3); they use the team policy's features extractor
+    :param nsr_reset_options: ``options`` of every reset during the NSR phase, so that its episodes cover the
+        states the experts alone would not reach; the grid worlds' yaml uses ``{random_starts: true}``
+    """
+
+    phase_modes: ClassVar[dict[str, str]] = {"nsr": "experts", "learn": "route"}
+    nsr_model: NSRModel
+
+    def __init__(
+        self,
+        policy: str | type[TeamQPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 5e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 32,
+        tau: float = 1.0,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 4,
+        gradient_steps: int = 1,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        target_update_interval: int = 10000,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        max_grad_norm: float = 10,
+        double_q: bool = True,
+        loss: str = "mse",
+        nsr_tau: float = 1.0,
+        n_step: int = 1,
+        delta: float = 0.8,
+        nsr_steps: int = 10_000,
+        nsr_target: str = "bootstrapped",
+        routing_rule: str = "joint",
+        nsr_kwargs: dict[str, Any] | None = None,
+        nsr_reset_options: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if nsr_target not in TARGETS:
+            raise ValueError(f"nsr_target must be one of {TARGETS}, got {nsr_target!r}")
+        if routing_rule not in RULES:
+            raise ValueError(f"routing_rule must be one of {RULES}, got {routing_rule!r}")
+        if n_step < 1:
+            raise ValueError(f"n_step must be at least 1, got {n_step}")
+        self.nsr_tau = nsr_tau
+        self.n_step = n_step
+        self.delta = delta
+        self.nsr_steps = nsr_steps
+        self.nsr_target = nsr_target
+        self.routing_rule = routing_rule
+        self.nsr_kwargs = dict(nsr_kwargs or {})
+        self.nsr_reset_options = dict(nsr_reset_options or {})
+        self.nsr_fitted = False
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            target_update_interval=target_update_interval,
+            exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            max_grad_norm=max_grad_norm,
+            double_q=double_q,
+            loss=loss,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+        )
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        fit_keys = ("n_epochs", "batch_size", "learning_rate")
+        # The NSR networks read views the way the team's agent networks read observations.
+        extractor = self.policy_kwargs.get("features_extractor_class") or self.policy_class.default_features_extractor_class
+        self.nsr_model = NSRModel(
+            self.local_observation_space,
+            len(self.action_space.nvec),
+            net_arch=self.nsr_kwargs.get("net_arch"),
+            features_extractor_class=extractor,
+        ).to(self.device)
+        self._nsr_fit_kwargs = {key: self.nsr_kwargs[key] for key in fit_keys if key in self.nsr_kwargs}
+        self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
+        self._routed: list[np.ndarray] = []
+        self._distances: list[np.ndarray] = []
+        self.routed_agent_steps = 0
+        self.learning_agent_steps = 0
+
+    @property
+    def routed_fraction(self) -> float:
+        """Of the agents' steps since the NSR phase, the fraction the experts took (NaN before any)."""
+        return self.routed_agent_steps / self.learning_agent_steps if self.learning_agent_steps else float("nan")
+
+    # ------------------------------------------------------------------------------------------- phases
+    def _phase(self, num_timesteps: int) -> str:
+        return "nsr" if num_timesteps < self.nsr_steps and not self.nsr_fitted else "learn"
+
+    def _expert_probability(self, phase: str) -> float | None:
+        return self.delta if phase == "nsr" else None
+
+    def _enter_phase(self, phase: str) -> None:
+        nsr = phase == "nsr"
+        self.env.env_method("configure", report_start_views=nsr, reset_options=self.nsr_reset_options if nsr else {})
+        if phase == "learn":
+            if not self.nsr_fitted:
+                self._fit_nsr()
+            self.configure_router(self.env)
+        super()._enter_phase(phase)
+
+    def configure_router(self, env) -> None:
+        """Give a VecEnv's routers this model's NSR networks, ``tau`` and rule (an evaluation env, for one)."""
+        env.env_method("set_nsr_networks", self.nsr_model.numpy_networks())
+        env.env_method("configure", tau=self.nsr_tau, rule=self.routing_rule)
+        if self.nsr_fitted:
+            env.env_method("set_mode", "route")
+
+    def _fit_nsr(self) -> None:
+        if not self._nsr_collector.n_episodes:
+            raise RuntimeError(f"The NSR phase ended without a finished episode: raise nsr_steps ({self.nsr_steps})")
+        views, targets = self._nsr_collector.samples()
+        losses = self.nsr_model.fit(views, targets, seed=self.seed, **self._nsr_fit_kwargs)
+        self.logger.record("nsr/fit_loss", losses[-1])
+        self.logger.record("nsr/fit_samples", len(views))
+        self.nsr_fitted = True
+        self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        # The NSR phase stores nothing: learning starts once the buffer holds learning_starts transitions.
+        if self.replay_buffer.size() * self.n_envs > self.learning_starts:
+            super().train(gradient_steps, batch_size)
+
+    # ------------------------------------------------------------------------------------------- data
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: Any,
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        if self._current_phase == "nsr":
+            self._nsr_collector.add(dones, infos)
+            self._last_obs = new_obs  # the team neither stores nor learns from the NSR phase
+            return
+        for info in infos:
+            self._routed.append(info["routed"])
+            self.routed_agent_steps += int(np.sum(info["routed"]))
+            self.learning_agent_steps += len(info["routed"])
+            if "nsr_distance" in info:
+                self._distances.append(info["nsr_distance"])
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def dump_logs(self) -> None:
+        if self._routed:
+            # Of the agents' steps: with the joint rule, the fraction of routed team steps.
+            self.logger.record("nsr/routed_fraction", float(np.mean(self._routed)))
+        distances = np.concatenate(self._distances) if self._distances else np.array([])
+        distances = distances[~np.isnan(distances)]  # agents already finished have no D
+        if distances.size:
+            for q in (10, 50, 90):
+                self.logger.record(f"nsr/distance_p{q}", float(np.percentile(distances, q)))
+            self.logger.record("nsr/distance_mean", float(distances.mean()))
+        self._routed, self._distances = [], []
+        super().dump_logs()
+
+    # ------------------------------------------------------------------------------------------- saving
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "nsr_model", "_nsr_collector", "_routed", "_distances"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        return [*state_dicts, "nsr_model"], variables
+
+
+class NSRVDN(NSRValueTransfer):
+    """NSR-VDN: :class:`NSRValueTransfer` on VDN's sum mixer."""
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = VDN.policy_aliases
+    policy: VDNPolicy
+
+
+class NSRQMIX(NSRValueTransfer):
+    """NSR-QMIX: :class:`NSRValueTransfer` on QMIX's mixing network."""
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = QMIX.policy_aliases
+    policy: QMIXPolicy

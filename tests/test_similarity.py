@@ -1,0 +1,72 @@
+"""``python -m zoo.similarity``: D per cell of the NSR model fitted under the shipped experts (Figure 5a)."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_nsr.envs.gridworld_v0 import MAPS, bfs_distances, parse_layout
+from zoo.similarity import CSV_COLUMNS, largest, similarity_table, write_csv
+
+ENV = "GridWorldMap1-v0"
+ROOT = Path(__file__).resolve().parents[1]
+LAYOUT = parse_layout(MAPS["map1"])
+FLOOR = {tuple(int(x) for x in c) for c in np.argwhere(~LAYOUT.walls)}
+# Measured (bootstrapped, N=1, delta 0.8, gamma 0.9, seeds 0-2, 5k-40k NSR steps): robot 1's two largest D lie
+# on the doorway and the cell before it at every budget; the 3rd / 4th do not (see the xfail below).
+CI_NSR_STEPS = 10_000
+
+
+@pytest.fixture(scope="module")
+def ci_rows():
+    return similarity_table(ENV, nsr_steps=CI_NSR_STEPS, n_step=1, delta=0.8, target="bootstrapped", gamma=0.9, seed=0)
+
+
+def test_csv_columns_and_rows(tmp_path: Path) -> None:
+    rows = similarity_table(ENV, nsr_steps=600, n_step=1, delta=0.8, target="bootstrapped", gamma=0.9, seed=0)
+    path = write_csv(rows, tmp_path / "s.csv")
+    with open(path, newline="") as file:
+        reader = csv.DictReader(file)
+        assert tuple(reader.fieldnames) == CSV_COLUMNS
+        read = list(reader)
+    # Every floor cell but the robot's own goal, where its episode ends and D is not defined.
+    assert len(read) == 2 * (len(FLOOR) - 1)
+    for agent in ("robot_1", "robot_2"):
+        cells = [(int(r["row"]), int(r["col"])) for r in read if r["agent"] == agent]
+        assert len(cells) == len(set(cells)) and set(cells) == FLOOR - {LAYOUT.goals[agent]}
+    assert all(float(r["D"]) >= 0 and int(r["visits"]) >= 0 for r in read)
+    # One start view per robot per step, less the steps robot 1 spent on its goal (not in the table)
+    assert 0 < sum(int(r["visits"]) for r in read if r["agent"] == "robot_1") <= 600
+    doorway = bfs_distances(LAYOUT.walls, LAYOUT.doorways[0])
+    assert all(r.doorway_distance == doorway[r.row, r.col] for r in rows)
+
+
+def test_largest_distances_at_the_doorway(ci_rows) -> None:
+    """What holds at a CI budget: robot 1's two largest D are within two steps of the doorway."""
+    top = largest(ci_rows, "robot_1")
+    assert all(r.doorway_distance <= 2 for r in top[:2]), [(r.row, r.col, r.D, r.doorway_distance) for r in top]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the issue's check does not hold on our task: robot 1's two largest D are the doorway cells, but its 3rd and 4th "
+    "lie 3-6 steps away, on robot 2's route through robot 1's room ((4, 3), (5, 2)) or by robot 1's goal, where "
+    "swaps cost -10 too; measured with random NSR-phase starts, seeds 0-2 (BENCHMARKS.md)"))  # fmt: skip
+def test_issue_check_four_largest_within_two_steps(ci_rows) -> None:
+    """The issue: on GridWorldMap1-v0 robot 1's four largest D lie within two steps of the doorway (Figure 5a)."""
+    top = largest(ci_rows, "robot_1")
+    assert all(r.doorway_distance <= 2 for r in top), [(r.row, r.col, r.D, r.doorway_distance) for r in top]
+
+
+def test_command_writes_the_three_files(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "zoo.similarity", "--nsr-steps", "300", "--out", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    for name in (f"similarity_{ENV}.png", f"similarity_{ENV}.csv", f"trajectory_{ENV}.png"):
+        assert (tmp_path / name).is_file() and (tmp_path / name).stat().st_size > 0
+        assert f"wrote {tmp_path / name}" in proc.stdout
+    assert "robot_1" in proc.stdout and "doorway distance" in proc.stdout

@@ -1,0 +1,669 @@
+"""The transfer methods (issue 6): N-step returns, the NSR collector and model, the NSR router, DVFT's loss,
+NSR-VFT's phases, save/load and argument checks."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.torch_layers import FlattenExtractor
+
+import sb3_nsr  # noqa: F401  (registers the ids)
+from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
+from sb3_nsr.common.torch_layers import SmallCNN
+from sb3_nsr.transfer import NSRCollector, NSRModel, n_step_returns, nsr_distance
+from sb3_nsr.transfer.buffers import ExpertQReplayBufferSamples
+from wrappers import EXECUTED_ACTION_KEY, NSRRouter
+
+SMALL = dict(learning_starts=50, buffer_size=2_000, batch_size=16, train_freq=4, target_update_interval=100)
+N_ACTIONS = 5
+
+# Stub experts: fixed q-values per agent. Agent 0: greedy action 3, max 1.0; agent 1: greedy action 0, max 1.0.
+EXPERT_Q = np.array([[0.0, 0.2, 0.4, 1.0, 0.1], [1.0, 0.0, -0.5, 0.3, 0.5]])
+GREEDY = EXPERT_Q.argmax(axis=1)  # [3, 0]
+# Stub NSR values: D = |R - max q| = [|1.5 - 1|, |3 - 1|] = [0.5, 2.0] (exact in binary floating point).
+NSR_VALUES = np.array([1.5, 3.0])
+DISTANCE = np.array([0.5, 2.0])
+
+
+class StubNetwork:
+    """A batch of views -> fixed outputs (batch, len(outputs)); records the views it was called with."""
+
+    def __init__(self, outputs):
+        self.outputs = np.asarray(outputs, dtype=np.float64)
+        self.calls: list[np.ndarray] = []
+
+    def __call__(self, views):
+        views = np.asarray(views)
+        self.calls.append(views.copy())
+        return np.tile(self.outputs, (len(views), 1))
+
+
+def stub_experts():
+    return [StubNetwork(EXPERT_Q[0]), StubNetwork(EXPERT_Q[1])]
+
+
+def stub_nsr(values=NSR_VALUES):
+    return [StubNetwork([values[0]]), StubNetwork([values[1]])]
+
+
+def routed_vec_env(n_envs=1, **router_kwargs):
+    return make_vec_env("GridWorldMap1-v0", n_envs=n_envs, seed=0, wrapper_class=NSRRouter,
+                        wrapper_kwargs=dict(experts=stub_experts(), **router_kwargs))
+
+
+# ------------------------------------------------------------------------------------------- n-step returns
+
+REWARDS = [-1.0, -1.0, -1.0, 10.0]
+VALUES = [1.0, 2.0, 3.0, 4.0, 5.0]  # max_a q(s_t, a) for t = 0 .. 4 (index 4: the state after the last step)
+
+
+def test_n_step_returns_literal():
+    # N = 2, gamma = 0.9: G_0 = -1 - 0.9 = -1.9; G_1 = -1.9; G_2 = -1 + 0.9 * 10 = 8; G_3 = 10 (what is left).
+    expected = [-1.9, -1.9, 8.0, 10.0]
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 2), expected)
+    # The literal form never bootstraps, truncated or not.
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 2, terminated=False), expected)
+
+
+def test_n_step_returns_bootstrapped_terminated_versus_truncated():
+    # N = 2: + 0.81 * V[t + 2] where t + 2 < T = 4:
+    # G_0 = -1.9 + 0.81 * 3 = 0.53; G_1 = -1.9 + 0.81 * 4 = 1.34;
+    # G_2: t + N == T: terminated -> 8.0, truncated -> 8 + 0.81 * 5 = 12.05; G_3 = 10 either way (t + N > T).
+    terminated = n_step_returns(REWARDS, 0.9, 2, expert_values=VALUES, terminated=True)
+    truncated = n_step_returns(REWARDS, 0.9, 2, expert_values=VALUES, terminated=False)
+    np.testing.assert_allclose(terminated, [0.53, 1.34, 8.0, 10.0])
+    np.testing.assert_allclose(truncated, [0.53, 1.34, 12.05, 10.0])
+
+
+def test_n_step_returns_window_longer_than_the_episode():
+    # N = 10 > T = 4: G_0 = -1 - 0.9 - 0.81 + 0.729 * 10 = 4.58; G_1 = -1 - 0.9 + 0.81 * 10 = 6.2;
+    # G_2 = -1 + 9 = 8; G_3 = 10. No window ends at T, so no bootstrap even when truncated.
+    expected = [4.58, 6.2, 8.0, 10.0]
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 10), expected)
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 10, expert_values=VALUES, terminated=True), expected)
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 10, expert_values=VALUES, terminated=False), expected)
+
+
+def test_n_step_returns_window_equal_to_the_episode():
+    # N = T = 4: only G_0's window ends at T: literal 4.58, truncated 4.58 + 0.9^4 * 5 = 4.58 + 3.2805 = 7.8605.
+    truncated = n_step_returns(REWARDS, 0.9, 4, expert_values=VALUES, terminated=False)
+    np.testing.assert_allclose(truncated, [7.8605, 6.2, 8.0, 10.0])
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 4, expert_values=VALUES), [4.58, 6.2, 8.0, 10.0])
+
+
+def test_n_step_returns_one_step():
+    # N = 1: literal = the rewards; bootstrapped = r_t + 0.9 V[t + 1] for t + 1 < 4:
+    # -1 + 1.8 = 0.8, -1 + 2.7 = 1.7, -1 + 3.6 = 2.6, then 10 (terminated) or 10 + 0.9 * 5 = 14.5 (truncated).
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 1), REWARDS)
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 1, expert_values=VALUES), [0.8, 1.7, 2.6, 10.0])
+    np.testing.assert_allclose(n_step_returns(REWARDS, 0.9, 1, expert_values=VALUES, terminated=False), [0.8, 1.7, 2.6, 14.5])
+
+
+def test_n_step_returns_needs_the_value_after_the_last_step():
+    with pytest.raises(ValueError, match="T \\+ 1"):
+        n_step_returns(REWARDS, 0.9, 2, expert_values=VALUES[:4])
+
+
+# ------------------------------------------------------------------------------------------- collector
+
+
+def _collector_infos():
+    """
+    Two envs, two agents, views of shape (2, 3). Env 0: a 3-step episode that terminates at step 2, then an
+    unfinished one. Env 1: a 2-step episode truncated at step 1, then an unfinished one.
+    Returns the per-step (dones, infos) and the finished episodes as (views, rewards, values, terminated).
+    """
+    rng = np.random.default_rng(0)
+    views = rng.normal(size=(5, 2, 2, 2, 3))  # (step, env, agent, *view)
+    rewards = rng.normal(size=(5, 2, 2))
+    values = rng.normal(size=(5, 2, 2))
+    final = {(2, 0): np.array([7.0, -7.0]), (1, 1): np.array([3.0, 4.0])}
+    steps = []
+    for t in range(5):
+        dones = np.array([t == 2, t == 1])
+        infos = []
+        for env in range(2):
+            info = {"start_local_obs": views[t, env], "rewards": rewards[t, env], "expert_values": values[t, env]}
+            if (t, env) in final:
+                info["final_expert_values"] = final[(t, env)]
+            if (t, env) == (1, 1):
+                info["TimeLimit.truncated"] = True
+            if (t, env) == (2, 0):
+                info["TimeLimit.truncated"] = False
+            infos.append(info)
+        steps.append((dones, infos))
+    # In finishing order: env 1's episode (steps 0-1), then env 0's (steps 0-2).
+    episodes = [
+        (views[0:2, 1], rewards[0:2, 1], np.concatenate([values[0:2, 1], final[(1, 1)][None]]), False),
+        (views[0:3, 0], rewards[0:3, 0], np.concatenate([values[0:3, 0], final[(2, 0)][None]]), True),
+    ]
+    return steps, episodes
+
+
+@pytest.mark.parametrize("target", ["bootstrapped", "literal"])
+@pytest.mark.parametrize("n_step", [1, 2])
+def test_collector_samples_match_n_step_returns(target, n_step):
+    steps, episodes = _collector_infos()
+    collector = NSRCollector(gamma=0.9, n_step=n_step, target=target)
+    for dones, infos in steps:
+        collector.add(dones, infos)
+    assert collector.n_episodes == 2
+    views, targets = collector.samples()
+    # 2 + 3 steps of the finished episodes; the unfinished ones (2 steps each) are not returned.
+    assert views.shape == (5, 2, 2, 3) and targets.shape == (5, 2)
+    expected_views = np.concatenate([episode[0] for episode in episodes])
+    np.testing.assert_array_equal(views, expected_views)
+    expected_targets = np.concatenate([
+        np.stack([
+            n_step_returns(r[:, i], 0.9, n_step, v[:, i] if target == "bootstrapped" else None, terminated)
+            for i in range(2)
+        ], axis=1)
+        for _, r, v, terminated in episodes
+    ])
+    np.testing.assert_allclose(targets, expected_targets, rtol=1e-6)
+
+
+def test_collector_uses_truncation_and_final_values():
+    # One env, one agent, a 2-step episode truncated with N = 2: G_0 = r0 + 0.5 r1 + 0.25 * final.
+    collector = NSRCollector(gamma=0.5, n_step=2, target="bootstrapped")
+    view = np.zeros((1, 1))
+    collector.add(np.array([False]), [{"start_local_obs": view, "rewards": np.array([1.0]), "expert_values": np.array([100.0])}])
+    assert collector.n_episodes == 0
+    collector.add(np.array([True]), [{"start_local_obs": view, "rewards": np.array([2.0]), "expert_values": np.array([200.0]),
+                                      "final_expert_values": np.array([8.0]), "TimeLimit.truncated": True}])
+    _, targets = collector.samples()
+    # G_0 = 1 + 0.5 * 2 + 0.25 * 8 = 4; G_1 = 2 (window passes the end).
+    np.testing.assert_allclose(targets[:, 0], [4.0, 2.0])
+    # Terminated: no bootstrap, G_0 = 2.
+    collector = NSRCollector(gamma=0.5, n_step=2, target="bootstrapped")
+    collector.add(np.array([False]), [{"start_local_obs": view, "rewards": np.array([1.0]), "expert_values": np.array([100.0])}])
+    collector.add(np.array([True]), [{"start_local_obs": view, "rewards": np.array([2.0]), "expert_values": np.array([200.0]),
+                                      "final_expert_values": np.array([8.0])}])
+    np.testing.assert_allclose(collector.samples()[1][:, 0], [2.0, 2.0])
+
+
+def test_collector_rejects_an_unknown_target():
+    with pytest.raises(ValueError, match="target"):
+        NSRCollector(0.9, 1, "lambda")
+
+
+# ------------------------------------------------------------------------------------------- NSR model
+
+
+def test_nsr_model_fit_reduces_the_loss_and_numpy_matches_torch():
+    rng = np.random.default_rng(0)
+    space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+    obs = rng.uniform(-1, 1, size=(256, 2, 4)).astype(np.float32)
+    targets = np.stack([obs[:, 0].sum(axis=1), 2 * obs[:, 1, 0] - 1], axis=1).astype(np.float32)
+    th.manual_seed(0)
+    model = NSRModel(space, n_agents=2, net_arch=[32])
+    losses = model.fit(obs, targets, n_epochs=30, batch_size=64, learning_rate=1e-2, seed=0)
+    assert len(losses) == 30
+    assert losses[-1] < 0.05 * losses[0]
+    with th.no_grad():
+        torch_out = model(th.as_tensor(obs)).numpy()
+    assert torch_out.shape == (256, 2)
+    assert np.mean((torch_out - targets) ** 2) < 0.05 * np.mean((targets - targets.mean(axis=0)) ** 2)
+    for i, network in enumerate(model.numpy_networks()):
+        out = network(obs[:, i])
+        assert out.shape == (256, 1)
+        np.testing.assert_allclose(out[:, 0], torch_out[:, i], rtol=1e-5, atol=1e-6)
+    # Seeded fits from the same initialisation are reproducible.
+    th.manual_seed(0)
+    again = NSRModel(space, n_agents=2, net_arch=[32]).fit(obs, targets, n_epochs=30, batch_size=64, learning_rate=1e-2, seed=0)
+    assert again == losses
+
+
+@pytest.mark.parametrize("extractor", [FlattenExtractor, SmallCNN])
+def test_nsr_model_numpy_networks_on_image_views(extractor):
+    space = spaces.Box(0, 255, (3, 7, 11), dtype=np.uint8)
+    th.manual_seed(1)
+    model = NSRModel(space, n_agents=2, net_arch=[16], features_extractor_class=extractor)
+    assert model.normalize_images
+    views = np.random.default_rng(0).integers(0, 256, size=(8, 2, 3, 7, 11)).astype(np.uint8)
+    with th.no_grad():
+        torch_out = model(th.as_tensor(views)).numpy()
+        # Images are divided by 255 before the networks.
+        manual = model.networks[1]["q_net"](model.networks[1]["features_extractor"](th.as_tensor(views[:, 1]).float() / 255))
+    np.testing.assert_allclose(torch_out[:, 1], manual[:, 0].numpy(), rtol=1e-6)
+    for i, network in enumerate(model.numpy_networks()):
+        np.testing.assert_allclose(network(views[:, i])[:, 0], torch_out[:, i], rtol=1e-5, atol=1e-6)
+
+
+def test_nsr_distance():
+    q = np.array([[0.0, 2.0, 1.0], [-1.0, -3.0, -2.0]])
+    np.testing.assert_allclose(nsr_distance(np.array([0.5, 1.0]), q), [1.5, 2.0])
+
+
+# ------------------------------------------------------------------------------------------- router
+
+
+def make_router(**kwargs):
+    return NSRRouter(gym.make("GridWorldMap1-v0"), experts=kwargs.pop("experts", None) or stub_experts(), **kwargs)
+
+
+TEAM_ACTION = np.array([1, 2])
+
+
+def _step_and_check_execution(router, action, expected_executed, seed=0):
+    """Step the router once from reset(seed) and check that the env executed ``expected_executed``."""
+    _, reset_info = router.reset(seed=seed)
+    obs, reward, terminated, truncated, info = router.step(action)
+    twin = gym.make("GridWorldMap1-v0")
+    twin.reset(seed=seed)
+    twin_obs, twin_reward, *_ = twin.step(np.asarray(expected_executed))
+    np.testing.assert_array_equal(info[EXECUTED_ACTION_KEY], expected_executed)
+    for key in obs:
+        np.testing.assert_array_equal(obs[key], twin_obs[key])
+    assert reward == twin_reward
+    return reset_info, info
+
+
+@pytest.mark.parametrize(("tau", "routed"), [(1.99, False), (2.0, True), (2.01, True), (0.4, False)])
+def test_router_joint_rule_routes_iff_max_distance_within_tau(tau, routed):
+    router = make_router(nsr_networks=stub_nsr(), tau=tau, rule="joint", mode="route")
+    expected = GREEDY if routed else TEAM_ACTION
+    _, info = _step_and_check_execution(router, TEAM_ACTION, expected)
+    assert info["routed"].tolist() == [routed, routed]
+    np.testing.assert_allclose(info["nsr_distance"], DISTANCE)
+    np.testing.assert_allclose(info["expert_values"], EXPERT_Q.max(axis=1))
+    np.testing.assert_allclose(info["expert_q_executed"], EXPERT_Q[[0, 1], expected])
+
+
+@pytest.mark.parametrize(("tau", "routed"), [(0.4, [False, False]), (0.5, [True, False]), (1.99, [True, False]), (2.0, [True, True])])
+def test_router_per_agent_rule_routes_each_agent(tau, routed):
+    router = make_router(nsr_networks=stub_nsr(), tau=tau, rule="per_agent", mode="route")
+    expected = np.where(routed, GREEDY, TEAM_ACTION)
+    _, info = _step_and_check_execution(router, TEAM_ACTION, expected)
+    assert info["routed"].tolist() == routed
+    np.testing.assert_allclose(info["nsr_distance"], DISTANCE)
+
+
+def test_router_evaluates_the_start_views_and_reports_episode_ends():
+    experts, nsr = stub_experts(), stub_nsr()
+    router = NSRRouter(gym.make("GridWorldMap1-v0", max_steps=3), experts=experts, nsr_networks=nsr, tau=10.0, mode="route")
+    router.configure(report_start_views=True)
+    _, info = router.reset(seed=0)
+    start = info["local_obs"]
+    _, _, _, _, info = router.step(TEAM_ACTION)
+    for i in range(2):
+        np.testing.assert_array_equal(experts[i].calls[0], start[i][None])
+        np.testing.assert_array_equal(nsr[i].calls[0], start[i][None])
+    np.testing.assert_array_equal(info["start_local_obs"], start)
+    assert "final_expert_values" not in info
+    next_start = info["local_obs"]
+    _, _, _, _, info = router.step(TEAM_ACTION)
+    np.testing.assert_array_equal(info["start_local_obs"], next_start)
+    _, _, terminated, truncated, info = router.step(TEAM_ACTION)
+    assert truncated and not terminated
+    np.testing.assert_allclose(info["final_expert_values"], EXPERT_Q.max(axis=1))
+    # The final values are the experts' on the last state.
+    for i in range(2):
+        np.testing.assert_array_equal(experts[i].calls[-1], info["local_obs"][i][None])
+    router.configure(report_start_views=False)
+    router.reset(seed=0)
+    assert "start_local_obs" not in router.step(TEAM_ACTION)[4]
+
+
+def test_router_set_nsr_networks_and_configure_switch_routing():
+    router = make_router(nsr_networks=stub_nsr(), tau=1.0, mode="route")
+    router.reset(seed=0)
+    assert not router.step(TEAM_ACTION)[4]["routed"].any()  # max D = 2 > 1
+    router.set_nsr_networks(stub_nsr([1.0, 1.0]))  # D = [0, 0]
+    assert router.step(TEAM_ACTION)[4]["routed"].all()
+    router.set_nsr_networks(stub_nsr())
+    router.configure(tau=3.0)
+    assert router.step(TEAM_ACTION)[4]["routed"].all()
+    router.configure(tau=1.0, rule="per_agent")
+    assert router.step(TEAM_ACTION)[4]["routed"].tolist() == [True, False]
+    np.testing.assert_allclose(router.expert_q_values(np.zeros((2, 3, 7, 11), np.uint8)), EXPERT_Q)
+
+
+def test_router_experts_mode_with_probability_one_executes_the_greedy_actions():
+    router = make_router(mode="experts", expert_probability=1.0)
+    router.reset(seed=0)
+    for _ in range(20):
+        _, _, terminated, truncated, info = router.step(TEAM_ACTION)
+        np.testing.assert_array_equal(info[EXECUTED_ACTION_KEY], GREEDY)
+        assert info["routed"].all()
+        assert "nsr_distance" not in info
+        if terminated or truncated:
+            router.reset()
+
+
+def _experts_mode_run(seed, probability, n_steps=40):
+    router = make_router(mode="experts", expert_probability=probability)
+    router.reset(seed=seed)
+    executed, routed = [], []
+    for _ in range(n_steps):
+        _, _, terminated, truncated, info = router.step(TEAM_ACTION)
+        executed.append(info[EXECUTED_ACTION_KEY])
+        routed.append(info["routed"])
+        if terminated or truncated:
+            router.reset()
+    return np.array(executed), np.array(routed)
+
+
+def test_router_experts_mode_with_probability_zero_is_random_and_seeded():
+    executed, routed = _experts_mode_run(seed=3, probability=0.0)
+    assert not routed.any()
+    # Uniform random actions: neither the team's nor only the experts'.
+    assert len({tuple(a) for a in executed}) > 5
+    assert set(np.unique(executed)) <= set(range(N_ACTIONS)) and len(np.unique(executed)) == N_ACTIONS
+    again, _ = _experts_mode_run(seed=3, probability=0.0)
+    np.testing.assert_array_equal(executed, again)
+    other, _ = _experts_mode_run(seed=4, probability=0.0)
+    assert not np.array_equal(executed, other)
+
+
+def test_router_experts_mode_mixes_with_delta():
+    executed, routed = _experts_mode_run(seed=0, probability=0.5, n_steps=200)
+    assert 0.3 < routed.mean() < 0.7
+    np.testing.assert_array_equal(executed[routed], np.broadcast_to(GREEDY, routed.shape)[routed])
+
+
+def test_router_team_mode_passes_through():
+    router = make_router(mode="team")
+    for action in ([0, 4], [2, 3]):
+        _, info = _step_and_check_execution(router, np.array(action), np.array(action))
+        assert not info["routed"].any()
+        assert "nsr_distance" not in info
+        np.testing.assert_allclose(info["expert_values"], EXPERT_Q.max(axis=1))
+        np.testing.assert_allclose(info["expert_q_executed"], EXPERT_Q[[0, 1], action])
+
+
+def test_router_set_mode():
+    router = make_router()
+    assert router.mode == "team"
+    router.set_mode("experts", 0.25)
+    assert (router.mode, router.expert_probability) == ("experts", 0.25)
+    router.set_mode("team")
+    assert router.expert_probability == 0.25
+    with pytest.raises(ValueError, match="needs the NSR networks"):
+        router.set_mode("route")
+    router.set_nsr_networks(stub_nsr())
+    router.set_mode("route")
+    assert router.mode == "route"
+
+
+class RecordExecuted(BaseCallback):
+    """Records the executed joint actions of the steps the learner stores (phase "learn")."""
+
+    def __init__(self):
+        super().__init__()
+        self.executed: list[np.ndarray] = []
+        self.routed: list[np.ndarray] = []
+
+    def _on_step(self) -> bool:
+        # Called before _store_transition and the phase switch: the phase is the one the step is stored under.
+        if self.model._current_phase == "learn":
+            for info in self.locals["infos"]:
+                self.executed.append(np.array(info[EXECUTED_ACTION_KEY]))
+                self.routed.append(np.array(info["routed"]))
+        return True
+
+
+@pytest.mark.parametrize(("nsr_tau", "routed"), [(1e9, True), (-1.0, False)])
+def test_nsr_vdn_buffer_stores_the_executed_action(nsr_tau, routed):
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=nsr_tau, nsr_steps=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))
+    recorder = RecordExecuted()
+    model.learn(300, callback=recorder)
+    assert model.nsr_fitted and model.env.get_attr("mode") == ["route"]
+    assert model.env.get_attr("tau") == [nsr_tau]
+    buffer = model.replay_buffer
+    # The NSR phase is not stored: the 200 steps after it are.
+    assert buffer.size() == len(recorder.executed) == 200
+    stored = buffer.actions[: buffer.size(), 0]
+    np.testing.assert_array_equal(stored, np.array(recorder.executed))
+    assert np.array(recorder.routed).all() == routed and np.array(recorder.routed).any() == routed
+    if routed:  # the experts acted on every step: the buffer holds their greedy actions, not the team's
+        assert (stored == GREEDY).all()
+    else:
+        assert len({tuple(a) for a in stored}) > 1
+
+
+def test_nsr_phase_feeds_the_collector_and_stores_nothing():
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_steps=10**6, delta=0.7, n_step=3, nsr_target="literal",
+                   gamma=0.9, seed=0, **SMALL)
+    steps = []
+
+    class Record(BaseCallback):
+        def _on_step(self):
+            dones, infos = self.locals["dones"], self.locals["infos"]
+            steps.append((dones.copy(), [{key: np.copy(value) for key, value in info.items() if key != "terminal_observation"}
+                                          for info in infos]))
+            return True
+
+    model.learn(120, callback=Record())
+    assert model._current_phase == "nsr" and not model.nsr_fitted
+    router = model.env.envs[0]
+    assert (router.mode, router.expert_probability, router.report_start_views) == ("experts", 0.7, True)
+    assert model.replay_buffer.size() == 0  # the team does not store the NSR phase
+    n_done = sum(int(dones[0]) for dones, _ in steps)
+    assert n_done >= 2 and model._nsr_collector.n_episodes == n_done
+    # The start views chain: each step starts where the previous one ended (within an episode).
+    for (dones, infos), (_, next_infos) in zip(steps, steps[1:]):
+        if not dones[0]:
+            np.testing.assert_array_equal(next_infos[0]["start_local_obs"], infos[0]["local_obs"])
+    reference = NSRCollector(0.9, 3, "literal")
+    for dones, infos in steps:
+        reference.add(dones, infos)
+    views, targets = model._nsr_collector.samples()
+    expected_views, expected_targets = reference.samples()
+    np.testing.assert_array_equal(views, expected_views)  # (copies taken at each step: no aliasing)
+    np.testing.assert_allclose(targets, expected_targets)
+
+
+def test_nsr_logging(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(300, log_interval=1)
+    lines = (tmp_path / "progress.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    for key in ("nsr/routed_fraction", "nsr/distance_p10", "nsr/distance_p50", "nsr/distance_p90", "nsr/distance_mean",
+                "nsr/fit_loss"):
+        assert key in header
+    rows = [dict(zip(header, line.split(","))) for line in lines[1:]]
+    fractions = [float(row["nsr/routed_fraction"]) for row in rows if row["nsr/routed_fraction"]]
+    assert fractions and all(fraction == 1.0 for fraction in fractions)
+    assert all(float(row["nsr/distance_p10"]) <= float(row["nsr/distance_p90"]) for row in rows if row["nsr/distance_p10"])
+    assert len(model._routed) < 200  # emptied at each dump
+
+
+def test_a_fitted_nsr_model_learns_without_waiting_for_a_new_nsr_phase(tmp_path):
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_steps=300, seed=0, nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)
+    model.learn(310)
+    model.save(tmp_path / "nsr.zip")
+    loaded = NSRVDN.load(tmp_path / "nsr.zip", env=routed_vec_env())
+    loaded.learn(200)  # route mode from the first step: 200 stored transitions > learning_starts = 50
+    assert loaded._current_phase == "learn" and loaded.replay_buffer.size() == 200
+    assert loaded._n_updates > model._n_updates
+
+
+def test_nsr_tau_is_not_the_soft_update_tau():
+    # ``tau`` stays SB3's Polyak coefficient; the routing threshold is ``nsr_tau`` (they once shared a name).
+    model = NSRVDN("MlpPolicy", routed_vec_env(), tau=0.5, nsr_tau=3.0, nsr_steps=60, seed=0,
+                   nsr_kwargs=dict(n_epochs=1, net_arch=[8]), **SMALL)
+    assert (model.tau, model.nsr_tau) == (0.5, 3.0)
+    model.learn(80)
+    assert model.env.get_attr("tau") == [3.0] and model.tau == 0.5
+    # Positional arguments keep DQN's order: the fifth is the soft-update tau.
+    positional = NSRQMIX("MlpPolicy", routed_vec_env(), 1e-3, 500, 10, 8, 0.25)
+    assert (positional.learning_rate, positional.buffer_size, positional.learning_starts, positional.batch_size,
+            positional.tau, positional.nsr_tau) == (1e-3, 500, 10, 8, 0.25, 1.0)
+
+
+# ------------------------------------------------------------------------------------------- DVFT
+
+
+def _dvft_with_filled_buffer(alpha=0.3, algo=DVFTVDN):
+    model = algo("MlpPolicy", routed_vec_env(), alpha=alpha, pretrain_steps=10**6, seed=0,
+                 **dict(SMALL, learning_starts=10**6))
+    model.learn(100)
+    assert model._current_phase == "pretrain"
+    assert model.env.get_attr("mode") == ["experts"]
+    assert model.env.get_attr("expert_probability") == [0.9]
+    return model
+
+
+def test_dvft_buffer_keeps_the_experts_q_of_the_executed_actions():
+    model = _dvft_with_filled_buffer()
+    buffer = model.replay_buffer
+    actions = buffer.actions[:100, 0]
+    np.testing.assert_allclose(buffer.expert_q_values[:100, 0], EXPERT_Q[[0, 1], actions])
+    batch = buffer.sample(16)
+    assert isinstance(batch, ExpertQReplayBufferSamples)
+    np.testing.assert_allclose(batch.expert_q_values.numpy(), EXPERT_Q[[0, 1], batch.actions.long().numpy()], rtol=1e-6)
+
+
+def _independent_losses(model, batch):
+    """Distillation and TD loss of VDN computed here, without the model's loss code."""
+    with th.no_grad():
+        q = model.q_net(batch.observations["obs"])  # (B, n_agents, n_actions)
+        actions = batch.actions.long()
+        rows = th.arange(len(actions))
+        chosen = th.stack([q[rows, i, actions[:, i]] for i in range(actions.shape[1])], dim=1)
+        q_tot = chosen.sum(dim=1)
+        next_online = model.q_net(batch.next_observations["obs"])
+        next_target = model.q_net_target(batch.next_observations["obs"])
+        next_actions = next_online.argmax(dim=2)  # double Q
+        next_chosen = th.stack([next_target[rows, i, next_actions[:, i]] for i in range(actions.shape[1])], dim=1)
+        target = batch.rewards[:, 0] + model.gamma * (1 - batch.dones[:, 0]) * next_chosen.sum(dim=1)
+        distillation = ((batch.expert_q_values - chosen) ** 2).sum(dim=1).mean()
+        td = ((q_tot - target) ** 2).mean()
+    return distillation.item(), td.item()
+
+
+@pytest.mark.parametrize("alpha", [0.3, 0.0, 1.0])
+def test_dvft_loss_against_an_independent_computation(alpha):
+    model = _dvft_with_filled_buffer(alpha=alpha)
+    # Online and target networks differ, so the double-Q target is not trivial.
+    with th.no_grad():
+        for p in model.q_net_target.parameters():
+            p.add_(0.1 * th.randn_like(p))
+    sampled = model.replay_buffer.sample(16)
+    # A hand-made batch: the sampled transitions with chosen expert q-values and mixed dones.
+    expert_q = th.linspace(-2.0, 3.0, 32).reshape(16, 2)
+    dones = th.tensor([[1.0], [0.0]] * 8)
+    batch = ExpertQReplayBufferSamples(sampled.observations, sampled.actions, sampled.next_observations, dones,
+                                       sampled.rewards + 1.0, expert_q)
+    distillation, td = _independent_losses(model, batch)
+    assert distillation > 0.1 and td > 0.1
+    model._current_phase = "pretrain"
+    loss = model.compute_loss(batch)
+    assert loss.requires_grad
+    assert loss.item() == pytest.approx(alpha * distillation + (1 - alpha) * td, rel=1e-5)
+    model._current_phase = "learn"
+    assert model.compute_loss(batch).item() == pytest.approx(td, rel=1e-5)
+
+
+def test_dvft_phases():
+    model = DVFTQMIX("MlpPolicy", routed_vec_env(), pretrain_steps=100, pretrain_epsilon=0.2, seed=0,
+                     **dict(SMALL, learning_starts=20))
+    recorder, loss_phases = [], []
+    compute_loss = model.compute_loss
+
+    def spy(replay_data):
+        loss_phases.append(model._current_phase)
+        return compute_loss(replay_data)
+
+    model.compute_loss = spy
+
+    class Phase(BaseCallback):
+        def _on_step(self):
+            recorder.append((self.model._current_phase, self.locals["infos"][0]["routed"].copy()))
+            return True
+
+    model.learn(200, callback=Phase())
+    assert model._current_phase == "learn" and model.env.get_attr("mode") == ["team"]
+    pretrain = np.array([routed for phase, routed in recorder if phase == "pretrain"])
+    learn = np.array([routed for phase, routed in recorder if phase == "learn"])
+    assert len(pretrain) == 100 and len(learn) == 100
+    assert 0.6 < pretrain.mean() < 0.95  # each agent follows its expert w.p. 1 - epsilon = 0.8
+    assert not learn.any()
+    # Updates ran in both phases (learning_starts = 20, train_freq = 4).
+    assert loss_phases.count("pretrain") > 10 and loss_phases.count("learn") > 10
+    # The buffer holds the pre-training transitions with their expert q-values, then NaN-free team steps.
+    buffer = model.replay_buffer
+    assert buffer.size() == 200 and np.isfinite(buffer.expert_q_values[:200]).all()
+
+
+# ------------------------------------------------------------------------------------------- save / load
+
+
+def test_nsr_qmix_save_load(tmp_path):
+    model = NSRQMIX("MlpPolicy", "GridWorldMap1-v0", tau=0.5, nsr_tau=2.5, nsr_steps=300, seed=0,
+                    nsr_kwargs=dict(n_epochs=5), **SMALL)
+    model.learn(400)
+    assert model.nsr_fitted and model.num_timesteps == 400
+    model.save(tmp_path / "nsr.zip")
+    loaded = NSRQMIX.load(tmp_path / "nsr.zip", env=gym.make("GridWorldMap1-v0"))
+    assert loaded.nsr_fitted is True
+    assert (loaded.nsr_tau, loaded.tau, loaded.nsr_steps, loaded.nsr_target) == (2.5, 0.5, 300, "bootstrapped")
+    for (name, p), (other, q) in zip(model.nsr_model.state_dict().items(), loaded.nsr_model.state_dict().items()):
+        assert name == other and th.equal(p, q)
+    views = np.random.default_rng(0).integers(0, 256, size=(16, 2, 3, 7, 11)).astype(np.uint8)
+    with th.no_grad():
+        assert th.equal(model.nsr_model(th.as_tensor(views)), loaded.nsr_model(th.as_tensor(views)))
+    for a, b in zip(model.nsr_model.numpy_networks(), loaded.nsr_model.numpy_networks()):
+        np.testing.assert_array_equal(a(views[:, 0]), b(views[:, 0]))
+    env = gym.make("GridWorldMap1-v0", random_starts=True)
+    observations = [env.reset(seed=seed)[0] for seed in range(10)]
+    before = [model.predict(obs, deterministic=True)[0] for obs in observations]
+    after = [loaded.predict(obs, deterministic=True)[0] for obs in observations]
+    np.testing.assert_array_equal(before, after)
+    # An evaluation env gets the loaded NSR networks; training goes on in route mode, without a new NSR phase.
+    eval_env = make_vec_env("GridWorldMap1-v0", n_envs=1, wrapper_class=NSRRouter)
+    loaded.configure_router(eval_env)
+    assert eval_env.get_attr("mode") == ["route"] and eval_env.get_attr("tau") == [2.5]
+    loaded.learn(50)
+    assert loaded._current_phase == "learn" and loaded.get_env().get_attr("mode") == ["route"]
+
+
+# ------------------------------------------------------------------------------------------- errors
+
+
+def test_invalid_arguments():
+    env = routed_vec_env()
+    with pytest.raises(ValueError, match="nsr_target"):
+        NSRVDN("MlpPolicy", env, nsr_target="monte_carlo")
+    with pytest.raises(ValueError, match="routing_rule"):
+        NSRQMIX("MlpPolicy", env, routing_rule="majority")
+    with pytest.raises(ValueError, match="n_step"):
+        NSRVDN("MlpPolicy", env, n_step=0)
+    for alpha in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="alpha"):
+            DVFTVDN("MlpPolicy", env, alpha=alpha)
+    with pytest.raises(ValueError, match="wrappers.NSRRouter"):
+        NSRVDN("MlpPolicy", make_vec_env("GridWorldMap1-v0", n_envs=2))
+    with pytest.raises(ValueError, match="wrappers.NSRRouter"):
+        DVFTQMIX("MlpPolicy", make_vec_env("GridWorldMap1-v0", n_envs=1))
+
+
+def test_invalid_router_arguments():
+    with pytest.raises(ValueError, match="rule"):
+        make_router(rule="majority")
+    with pytest.raises(ValueError, match="mode"):
+        make_router(mode="auto")
+    with pytest.raises(ValueError, match="needs the NSR networks"):
+        make_router(mode="route")
+    with pytest.raises(ValueError, match="expert_probability"):
+        make_router(mode="experts", expert_probability=1.5)
+    with pytest.raises(ValueError, match="3 experts for a team of 2"):
+        make_router(experts=[*stub_experts(), StubNetwork(EXPERT_Q[0])])
+    with pytest.raises(ValueError, match="1 NSR networks"):
+        make_router(nsr_networks=stub_nsr()[:1])
+    router = make_router()
+    with pytest.raises(ValueError, match="rule"):
+        router.configure(rule="majority")
+    with pytest.raises(gym.error.ResetNeeded):
+        router.step(TEAM_ACTION)

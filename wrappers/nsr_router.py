@@ -1,0 +1,172 @@
+"""The NSR router (the paper's Algorithm 2, lines 13-21) and the expert-driven phases of the transfer methods."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+# A network of one agent: a batch of local views -> outputs (q-values of every action, or the NSR value).
+AgentNetwork = Callable[[np.ndarray], np.ndarray]
+
+#: ``info`` key under which a wrapper reports the joint action actually executed (DESIGN.md contract 6).
+EXECUTED_ACTION_KEY = "executed_action"
+MODES = ("route", "experts", "team")
+RULES = ("joint", "per_agent")
+
+
+class NSRRouter(gym.Wrapper):
+    """
+    Hands control to the single-agent experts where the team task looks like their source tasks.
+
+    Wraps a team env (:class:`wrappers.JointEnv`, possibly under ``Monitor``) whose ``info["local_obs"]``
+    stacks the agents' local views. Every step it evaluates each agent's expert on its view and, by ``mode``:
+
+    * ``"route"`` (Algorithm 2, lines 13-21): with ``D_i = |R(s_i) - q_i(s_i, pi_i(s_i))|`` from the NSR
+      networks, when ``max_i D_i <= tau`` (``rule="joint"``, the paper's) every agent executes its expert's
+      greedy action, otherwise the team's action passes through; with ``rule="per_agent"`` each agent follows
+      its own expert when its own ``D_i <= tau``;
+    * ``"experts"`` (the NSR phase and DVFT's pre-training): each agent executes its expert's greedy action with
+      probability ``expert_probability``, otherwise a uniformly random action (seeded by ``reset(seed=...)``);
+    * ``"team"``: the team's action passes through.
+
+    ``info`` reports what the algorithm stores and logs (DESIGN.md contract 6):
+
+    * ``"executed_action"``: the joint action executed;
+    * ``"routed"``: per agent, whether its action came from its expert;
+    * ``"nsr_distance"``: per agent, ``D_i`` (``"route"`` mode; NaN for an agent whose own episode is over, such
+      as a robot on its goal: it takes no part in the rule);
+    * ``"expert_values"``: per agent, ``max_a q_i(s_i, a)`` at the state the step started from, and
+      ``"expert_q_executed"``: ``q_i(s_i, executed a_i)``;
+    * ``"start_local_obs"``: the local views the step started from, when ``report_start_views`` is set (the
+      NSR phase fits on them);
+    * at the end of an episode, ``"final_expert_values"``: ``max_a q_i`` at the last state.
+
+    :param env: the team env
+    :param experts: one network per agent (a batch of local views -> q-values); ``None`` loads the shipped
+        experts of the env's team id (``sb3_nsr.load_experts``)
+    :param nsr_networks: one network per agent (a batch of local views -> one value); needed by ``"route"``
+    :param tau: the similarity threshold
+    :param rule: ``"joint"`` or ``"per_agent"``
+    :param mode: ``"route"``, ``"experts"`` or ``"team"``
+    :param expert_probability: probability that an agent follows its expert in ``"experts"`` mode (delta)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        experts: Sequence[AgentNetwork] | None = None,
+        nsr_networks: Sequence[AgentNetwork] | None = None,
+        tau: float = 1.0,
+        rule: str = "joint",
+        mode: str = "team",
+        expert_probability: float = 1.0,
+    ) -> None:
+        super().__init__(env)
+        if rule not in RULES:
+            raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
+        self.n_agents = len(env.action_space.nvec)
+        self.experts = list(experts) if experts is not None else _shipped_experts(env)
+        if len(self.experts) != self.n_agents:
+            raise ValueError(f"{len(self.experts)} experts for a team of {self.n_agents} agents")
+        self.tau = tau
+        self.rule = rule
+        self.nsr_networks: list[AgentNetwork] | None = None
+        self.set_nsr_networks(nsr_networks)
+        self.set_mode(mode, expert_probability)
+        self.report_start_views = False
+        self.reset_options: dict[str, Any] = {}
+        self._rng = np.random.default_rng()
+        self._local_obs: np.ndarray | None = None
+
+    def set_mode(self, mode: str, expert_probability: float | None = None) -> None:
+        """Switch between ``"route"``, ``"experts"`` and ``"team"`` (algorithms call it through ``env_method``)."""
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if mode == "route" and self.nsr_networks is None:
+            raise ValueError("mode 'route' needs the NSR networks (set_nsr_networks)")
+        if expert_probability is not None:
+            if not 0.0 <= expert_probability <= 1.0:
+                raise ValueError(f"expert_probability must be in [0, 1], got {expert_probability}")
+            self.expert_probability = expert_probability
+        self.mode = mode
+
+    def set_nsr_networks(self, nsr_networks: Sequence[AgentNetwork] | None) -> None:
+        if nsr_networks is not None and len(nsr_networks) != self.n_agents:
+            raise ValueError(f"{len(nsr_networks)} NSR networks for a team of {self.n_agents} agents")
+        self.nsr_networks = None if nsr_networks is None else list(nsr_networks)
+
+    def configure(
+        self,
+        tau: float | None = None,
+        rule: str | None = None,
+        report_start_views: bool | None = None,
+        reset_options: dict[str, Any] | None = None,
+    ) -> None:
+        """
+        Set ``tau``, the rule, whether ``info`` carries the start views, or the ``options`` merged into every
+        reset (``{}`` for none), through ``env_method``.
+        """
+        if rule is not None and rule not in RULES:
+            raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
+        self.tau = self.tau if tau is None else tau
+        self.rule = self.rule if rule is None else rule
+        self.report_start_views = self.report_start_views if report_start_views is None else report_start_views
+        self.reset_options = self.reset_options if reset_options is None else dict(reset_options)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        obs, info = self.env.reset(seed=seed, options={**self.reset_options, **(options or {})})
+        self._local_obs = info["local_obs"]
+        self._agents_done = np.zeros(self.n_agents, dtype=bool)
+        return obs, info
+
+    def expert_q_values(self, local_obs: np.ndarray) -> np.ndarray:
+        """Every agent's expert q-values on its view: (n_agents, n_actions)."""
+        return np.stack([expert(local_obs[i][None])[0] for i, expert in enumerate(self.experts)])
+
+    def step(self, action):
+        if self._local_obs is None:
+            raise gym.error.ResetNeeded("NSRRouter.step() before reset()")
+        team_action = np.asarray(action, dtype=np.int64).reshape(self.n_agents)
+        start_views = self._local_obs
+        q_values = self.expert_q_values(start_views)
+        greedy = q_values.argmax(axis=1)
+        extra: dict[str, Any] = {}
+        if self.mode == "route":
+            nsr = np.array([net(start_views[i][None])[0, 0] for i, net in enumerate(self.nsr_networks)])
+            # Agents whose own episode is over take no part: their view is empty, their action ignored.
+            distance = np.where(self._agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
+            similar = (distance <= self.tau) | self._agents_done
+            routed = (similar.all() if self.rule == "joint" else similar) & ~self._agents_done
+            extra["nsr_distance"] = distance
+        elif self.mode == "experts":
+            routed = self._rng.random(self.n_agents) < self.expert_probability
+            team_action = self._rng.integers(self.env.action_space.nvec)  # the agents that do not follow
+        else:
+            routed = np.zeros(self.n_agents, dtype=bool)
+        executed = np.where(routed, greedy, team_action)
+
+        obs, reward, terminated, truncated, info = self.env.step(executed)
+        self._local_obs = info["local_obs"]
+        self._agents_done = info.get("agents_done", self._agents_done)
+        info[EXECUTED_ACTION_KEY] = executed
+        info["routed"] = routed
+        info["expert_values"] = q_values.max(axis=1)
+        info["expert_q_executed"] = q_values[np.arange(self.n_agents), executed]
+        info.update(extra)
+        if self.report_start_views:
+            info["start_local_obs"] = start_views
+        if terminated or truncated:
+            info["final_expert_values"] = self.expert_q_values(self._local_obs).max(axis=1)
+        return obs, reward, terminated, truncated, info
+
+
+def _shipped_experts(env: gym.Env) -> list[AgentNetwork]:
+    """The shipped experts of the env's team id, as numpy networks."""
+    from sb3_nsr.transfer.experts import expert_networks
+
+    return expert_networks(env)

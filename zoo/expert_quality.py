@@ -1,0 +1,180 @@
+"""How good the shipped policies are, beside a random and a scripted policy on the same episodes.
+
+    python -m zoo.expert_quality [--episodes 200] [--expert-dir zoo/experts]
+
+Prints the Markdown table of ``BENCHMARKS.md``. Every policy plays the same seeded episodes of its task.
+"Success" is what the task's agent wants: reaching the goal (robots), catching the prey or Pac-Man
+(adversary, ghost), not being caught before the step limit (prey, Pac-Man).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_nsr  # noqa: F401  (registers the ids)
+from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0
+from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
+
+Policy = Callable[[np.ndarray], int]
+
+# The shipped policies in training order: the opponents first, then the experts trained against them.
+OPPONENTS = ("PredatorPreyEscape-v0", "PacManPlayer-v0")
+EXPERTS = (
+    "GridWorldMap1Robot1-v0",
+    "GridWorldMap1Robot2-v0",
+    "GridWorldMap2Robot1-v0",
+    "GridWorldMap2Robot2-v0",
+    "PredatorPreySingle-v0",
+    "PacManSingleGhost-v0",
+)
+SHIPPED = OPPONENTS + EXPERTS
+# Who wins by ending the episode early (termination) and who by lasting to the step limit.
+SURVIVORS = frozenset(OPPONENTS)
+# What each policy is trained against, for the metadata and the docs.
+TRAINED_AGAINST = {
+    "PredatorPreyEscape-v0": "3 scripted chasers (predator_prey_v0.scripted_chaser_action)",
+    "PacManPlayer-v0": "2 scripted ghosts (pacman_v0.PacManPlayerEnv's chasing ghosts)",
+    "PredatorPreySingle-v0": "a randomly moving prey (its source task's prey_policy='random')",
+    "PacManSingleGhost-v0": "the shipped DQN Pac-Man (PacManPlayer-v0)",
+}
+
+
+def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_kwargs) -> dict[str, float]:
+    """
+    Play ``n_episodes`` episodes with seeds ``seed, seed + 1, ...``.
+
+    :return: ``episodes``, ``success_rate``, ``mean_return``, ``std_return``, ``mean_length``, ``std_length`` and, for Pac-Man's
+        own task, ``mean_pellets``
+    """
+    env = gym.make(env_id, **env_kwargs)
+    returns, lengths, successes, pellets = [], [], [], []
+    for episode in range(n_episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        total, eaten, length, terminated, truncated = 0.0, 0.0, 0, False, False
+        while not (terminated or truncated):
+            obs, reward, terminated, truncated, _ = env.step(policy(obs))
+            total, length = total + float(reward), length + 1
+            eaten += max(float(reward), 0.0)
+        returns.append(total)
+        lengths.append(length)
+        successes.append(truncated if env_id in SURVIVORS else terminated)
+        pellets.append(eaten)
+    env.close()
+    result = {
+        "episodes": n_episodes,
+        "success_rate": float(np.mean(successes)),
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "mean_length": float(np.mean(lengths)),
+        "std_length": float(np.std(lengths)),
+    }
+    if env_id == "PacManPlayer-v0":
+        result["mean_pellets"] = float(np.mean(pellets))
+    return result
+
+
+def shipped_policy(env_id: str) -> Policy:
+    """The greedy policy of the shipped zip (read with numpy, as the tasks read their opponents)."""
+    normalize = env_id.startswith(("GridWorld", "PacMan"))  # uint8 image observations
+    return GreedyQPolicy(model_path(env_id), normalize_images=normalize)
+
+
+def random_policy(env_id: str, seed: int = 0) -> Policy:
+    rng = np.random.default_rng(seed)
+    return lambda obs: int(rng.integers(5))
+
+
+def scripted_policy(env_id: str) -> Policy:
+    """A hand-written policy that reads the same observation: shortest path, chase, flee."""
+    if env_id.startswith("GridWorld"):
+        return _shortest_path_policy
+    if env_id == "PredatorPreySingle-v0":
+        # Local view [self_vel, self_pos, obstacle_rel (4), prey_rel, prey_vel]: chase the prey.
+        return lambda obs: predator_prey_v0.scripted_chaser_action(np.zeros(2), obs[8:10])
+    if env_id == "PredatorPreyEscape-v0":
+        # Prey view [self_vel, self_pos, obstacle_rel (4), 3 nearest adversaries' rel pos]: flee them.
+        return lambda obs: predator_prey_v0.scripted_prey_action(obs[2:4], obs[2:4] + obs[8:14].reshape(3, 2))
+    if env_id == "PacManSingleGhost-v0":
+        return _chasing_ghost_policy
+    if env_id == "PacManPlayer-v0":
+        return _pellet_pacman_policy
+    raise ValueError(f"no scripted policy for {env_id}")
+
+
+def _shortest_path_policy(obs: np.ndarray) -> int:
+    """Grid local view (walls, self, goal): a move that decreases the BFS distance to the goal."""
+    return _descend(obs[0] > 0, _where(obs[1]), _where(obs[2]))
+
+
+def _chasing_ghost_policy(obs: np.ndarray) -> int:
+    """Ghost local view (walls, pellets, Pac-Man, self): a move along a shortest path to Pac-Man."""
+    return _descend(obs[0] > 0, _where(obs[3]), _where(obs[2]))
+
+
+def _pellet_pacman_policy(obs: np.ndarray) -> int:
+    """Pac-Man's view (walls, pellets, Pac-Man, ghosts): flee a ghost two cells away, else go for the nearest pellet."""
+    walls, me = obs[0] > 0, _where(obs[2])
+    from_me = gridworld_v0.bfs_distances(walls, me)
+    ghosts = np.argwhere(obs[3] > 0)
+    if len(ghosts) and min(from_me[tuple(g)] for g in ghosts) <= 2:
+        best, best_distance = pacman_v0.STOP, -1
+        for action, (dr, dc) in enumerate(MOVES):
+            cell = (me[0] + dr, me[1] + dc)
+            if walls[cell]:
+                continue
+            distance = min(gridworld_v0.bfs_distances(walls, cell)[tuple(g)] for g in ghosts)
+            if distance > best_distance:
+                best, best_distance = action, distance
+        return best
+    pellets = np.argwhere(obs[1] > 0)
+    if not len(pellets):
+        return pacman_v0.STOP
+    nearest = min(map(tuple, pellets), key=lambda cell: from_me[cell])
+    return _descend(walls, me, nearest)
+
+
+# (row, col) offsets of North, South, East, West, Stop: the action order of every grid task.
+MOVES = ((-1, 0), (1, 0), (0, 1), (0, -1), (0, 0))
+
+
+def _descend(walls: np.ndarray, start: tuple[int, int], target: tuple[int, int]) -> int:
+    distance = gridworld_v0.bfs_distances(walls, target)
+    options = [(distance[start[0] + dr, start[1] + dc], a) for a, (dr, dc) in enumerate(MOVES) if not walls[start[0] + dr, start[1] + dc]]
+    return min(options)[1]
+
+
+def _where(channel: np.ndarray) -> tuple[int, int]:
+    row, col = np.argwhere(channel > 0)[0]
+    return int(row), int(col)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=200, help="episodes per policy")
+    parser.add_argument("--expert-dir", default=None, help="folder of the policies (default: the shipped zoo/experts)")
+    args = parser.parse_args()
+    if args.expert_dir:
+        os.environ[EXPERT_DIR_VARIABLE] = args.expert_dir
+
+    print(f"{args.episodes} episodes per policy, seeds 0-{args.episodes - 1}\n")
+    print("| task | what succeeds | shipped DQN: success, mean length | scripted | random |")
+    print("|---|---|---:|---:|---:|")
+    for env_id in SHIPPED:
+        cells = []
+        for policy in (shipped_policy(env_id), scripted_policy(env_id), random_policy(env_id)):
+            result = evaluate(env_id, policy, args.episodes)
+            cell = f"{100 * result['success_rate']:.0f}%, {result['mean_length']:.1f}"
+            if "mean_pellets" in result:
+                cell += f", {result['mean_pellets']:.1f} pellets"
+            cells.append(cell)
+        goal = "not caught" if env_id in SURVIVORS else ("capture" if "Prey" in env_id or "Ghost" in env_id else "goal")
+        print(f"| `{env_id}` | {goal} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()

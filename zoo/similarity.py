@@ -1,0 +1,491 @@
+"""Where the team task differs from the robots' source tasks: the NSR distance ``D`` per cell (Figures 5 / 6).
+
+    python -m zoo.similarity --env GridWorldMap1-v0 --nsr-steps 20000 --out docs/figures
+    python -m zoo.similarity --env GridWorldMap2-v0 --target literal --n-step 3 --tau 1.0
+    python -m zoo.similarity --trained-agent logs/nsr_qmix/GridWorldMap1-v0_1/GridWorldMap1-v0.zip
+    python -m zoo.similarity --env PredatorPrey-v0 --nsr-steps 20000 --gamma 0.95
+
+1. **NSR phase.** Without ``--trained-agent`` the NSR model is fitted exactly as ``NSRVDN`` / ``NSRQMIX`` fit
+   it in their NSR phase (Algorithm 2, lines 1-12): ``--nsr-steps`` env steps of a one-env ``DummyVecEnv``
+   whose :class:`wrappers.NSRRouter` runs in ``"experts"`` mode (each robot follows its shipped expert with
+   probability ``--delta``, else a random action; seeded with ``--seed``), the episodes turned into N-step
+   targets by :class:`sb3_nsr.transfer.nsr.NSRCollector`, then :meth:`NSRModel.fit` with its defaults and
+   ``seed=--seed`` (the networks are initialised after ``torch.manual_seed(--seed)``). Its episodes start on
+   random cells (``reset(options={"random_starts": True})``, the grid yaml's ``nsr_reset_options``): from the
+   fixed starts the experts deadlock at the doorway and robot 1 never sees the far room. Visits per cell are
+   counted from the start views of that phase (a robot's position is channel 1 of its local view). With
+   ``--trained-agent`` the zip's NSR model is used and there are no visits (``-1``).
+2. **D per cell** (Figure 5a). A robot's local view depends on its own position only: for every floor cell the
+   view is taken from ``reset(options={"positions": ...})`` (the other robot on another free cell), and
+   ``D = |R(view) - max_a q(view, a)|`` with the robot's NSR network and expert, on every cell but the robot's
+   own goal (its episode ends there). Written: ``similarity_<env>.png`` (one heatmap per robot) and
+   ``similarity_<env>.csv`` (``agent,row,col,visits,D``).
+3. **One greedy episode** (Figures 5b / 6b), ``trajectory_<env>.png``. With ``--trained-agent``: the model's
+   team under its router (``configure_router``, the model's ``tau`` unless ``--tau`` is given), solid where a
+   robot's step was routed to its expert, dashed where the team's learned action was executed. Without one the
+   team's action is the experts' own greedy action, so routing changes nothing: the experts' greedy path is
+   drawn under the router in route mode with ``--tau``, solid where ``max_i D_i <= tau`` (the joint rule would
+   route) and dashed where it would hand control to the team.
+4. Printed: the files written, and per robot the 4 cells of largest ``D`` with their BFS distance to the
+   (nearest) doorway.
+
+``--env PredatorPrey-v0``: the same NSR phase (experts with probability ``--delta``), then ``D`` of every
+visited adversary view against that adversary's distance to the prey, binned; written as
+``similarity_PredatorPrey-v0.csv`` (``target,n_step,distance_bin,samples,D_mean``) and printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_ENV = "GridWorldMap1-v0"
+GRID_ENVS = ("GridWorldMap1-v0", "GridWorldMap2-v0")
+CSV_COLUMNS = ("agent", "row", "col", "visits", "D")
+TOP_K = 4
+
+
+@dataclass
+class Row:
+    """One robot on one floor cell."""
+
+    agent: str
+    row: int
+    col: int
+    visits: int
+    D: float
+    doorway_distance: int
+
+
+def get_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``python -m zoo.similarity``."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add = parser.add_argument
+    add("--env", default=DEFAULT_ENV, choices=(*GRID_ENVS, "PredatorPrey-v0"), help="team id")
+    add("--nsr-steps", type=int, default=20_000, help="env steps of the NSR phase")
+    add("--n-step", type=int, default=1, help="N of the N-step returns")
+    add("--delta", type=float, default=0.8, help="probability of following the expert in the NSR phase")
+    add("--target", default="bootstrapped", choices=("bootstrapped", "literal"), help="NSR target")
+    add("--gamma", type=float, default=0.9, help="discount factor")
+    add("--seed", type=int, default=0, help="seed of the NSR phase and of the fit")
+    add("--tau", type=float, default=None, help="similarity threshold of the episode figure (default: the model's, else 1.0)")
+    add("--out", default="docs/figures", help="folder of the figures and the CSV")
+    add("--trained-agent", default=None, help="zip of an NSRVDN / NSRQMIX model: its NSR model and team")
+    return parser
+
+
+# ------------------------------------------------------------------------------------------------ envs
+def make_router_vec_env(env_id: str, seed: int | None = None):
+    """A one-env ``DummyVecEnv`` of the team id under :class:`wrappers.NSRRouter` (the shipped experts)."""
+    import sb3_nsr.envs  # noqa: F401  (registers the ids)
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from wrappers import NSRRouter
+
+    return make_vec_env(env_id, n_envs=1, seed=seed, wrapper_class=NSRRouter)
+
+
+def _router(vec_env):
+    from wrappers import NSRRouter
+
+    env = vec_env.envs[0]
+    while not isinstance(env, NSRRouter):
+        env = env.env
+    return env
+
+
+def grid_of(vec_env):
+    """The grid world (``GridWorldEnv``) behind the team env."""
+    return vec_env.envs[0].unwrapped.parallel_env
+
+
+def positions_of(local_obs: np.ndarray) -> list[tuple[int, int]]:
+    """Each robot's cell, from its local view (channel 1)."""
+    return [tuple(int(x) for x in np.argwhere(view[1] > 0)[0]) for view in local_obs]
+
+
+# ------------------------------------------------------------------------------------------------ NSR phase
+def fit_nsr_model(env_id: str, nsr_steps: int, n_step: int = 1, delta: float = 0.8, target: str = "bootstrapped",
+                  gamma: float = 0.9, seed: int = 0, random_starts: bool = True) -> tuple[Any, np.ndarray]:  # fmt: skip
+    """
+    The NSR phase of ``NSRVDN`` / ``NSRQMIX``, driven directly: experts mode with ``delta``, then the fit.
+    With ``random_starts`` the episodes start anywhere, as with the grid worlds' ``nsr_reset_options``.
+
+    :return: the fitted :class:`sb3_nsr.transfer.nsr.NSRModel` and the visits ``(n_agents, H, W)`` of the
+        robots' start views
+    """
+    import torch as th
+
+    from sb3_nsr.transfer.nsr import NSRCollector, NSRModel
+
+    vec_env = make_router_vec_env(env_id, seed)
+    router = _router(vec_env)
+    router.set_mode("experts", delta)
+    router.configure(report_start_views=True, reset_options={"random_starts": random_starts})
+    n_agents = router.n_agents
+    grid = grid_of(vec_env)
+    visits = np.zeros((n_agents, *grid.layout.shape), dtype=np.int64)
+    collector = NSRCollector(gamma, n_step, target)
+    vec_env.reset()
+    dummy_action = np.zeros((1, n_agents), dtype=np.int64)  # ignored: every agent's action comes from the router
+    for _ in range(nsr_steps):
+        _, _, dones, infos = vec_env.step(dummy_action)
+        views = infos[0]["start_local_obs"]
+        for i, view in enumerate(views):
+            visits[i] += view[1] > 0  # a robot already on its goal shows an empty view
+        collector.add(dones, infos)
+    vec_env.close()
+    if not collector.n_episodes:
+        raise ValueError(f"the NSR phase ended without a finished episode: raise --nsr-steps ({nsr_steps})")
+    local_obs, targets = collector.samples()
+    th.manual_seed(seed)
+    model = NSRModel(_one_view_space(router), n_agents)
+    model.fit(local_obs, targets, seed=seed)
+    return model, visits
+
+
+def _one_view_space(router):
+    from gymnasium import spaces
+
+    stacked = router.unwrapped.local_observation_space
+    return spaces.Box(stacked.low[0], stacked.high[0], dtype=stacked.dtype)
+
+
+def load_trained_agent(path: str | Path):
+    """An ``NSRQMIX`` or ``NSRVDN`` zip (whichever loads)."""
+    from sb3_nsr import NSRQMIX, NSRVDN
+
+    errors = []
+    for cls in (NSRQMIX, NSRVDN):
+        try:
+            return cls.load(path, device="cpu")
+        except Exception as exc:  # noqa: BLE001  the other class's policy does not match the zip
+            errors.append(f"{cls.__name__}: {type(exc).__name__}: {exc}")
+    raise ValueError(f"cannot load {str(path)!r} as NSRQMIX or NSRVDN ({'; '.join(errors)})")
+
+
+# ------------------------------------------------------------------------------------------------ D per cell
+def cell_views(env_id: str) -> dict[str, dict[tuple[int, int], np.ndarray]]:
+    """Every robot's local view on every floor cell but its goal: ``views[robot][(row, col)]``, shape ``(3, H, W)``."""
+    vec_env = make_router_vec_env(env_id)
+    grid = grid_of(vec_env)
+    team = vec_env.envs[0]
+    layout = grid.layout
+    floor = [tuple(int(x) for x in c) for c in np.argwhere(~layout.walls)]
+    views: dict[str, dict[tuple[int, int], np.ndarray]] = {}
+    for i, robot in enumerate(grid.possible_agents):
+        (other,) = [r for r in grid.possible_agents if r != robot]
+        views[robot] = {}
+        # Not the robot's own goal: its episode ends there, so D is not defined on it.
+        for cell in (c for c in floor if c != layout.goals[robot]):
+            free = [c for c in (layout.starts[other], *floor) if c != cell and c != layout.goals[other]]
+            _, info = team.reset(options={"positions": {robot: cell, other: free[0]}})
+            views[robot][cell] = info["local_obs"][i].copy()
+    vec_env.close()
+    return views
+
+
+def distance_table(env_id: str, nsr_networks, visits: np.ndarray | None = None) -> list[Row]:
+    """``D`` of every robot on every floor cell, with the NSR-phase visits and the distance to the doorway."""
+    from sb3_nsr.envs.gridworld_v0 import MAPS, bfs_distances, parse_layout
+    from sb3_nsr.envs import TEAM_IDS
+    from sb3_nsr.transfer.experts import expert_networks
+    from sb3_nsr.transfer.nsr import nsr_distance
+
+    layout = parse_layout(MAPS[TEAM_IDS[env_id][1]["map_name"]])
+    doorway = np.min([np.where(d < 0, np.iinfo(np.int64).max, d) for d in (bfs_distances(layout.walls, c) for c in layout.doorways)], axis=0)
+    experts = expert_networks(env_id)
+    rows = []
+    for i, (robot, by_cell) in enumerate(cell_views(env_id).items()):
+        cells = list(by_cell)
+        batch = np.stack([by_cell[c] for c in cells])
+        distances = nsr_distance(nsr_networks[i](batch)[:, 0], experts[i](batch))
+        for cell, d in zip(cells, distances):
+            count = -1 if visits is None else int(visits[i][cell])
+            rows.append(Row(robot, cell[0], cell[1], count, float(d), int(doorway[cell])))
+    return rows
+
+
+def similarity_table(env_id: str = DEFAULT_ENV, nsr_steps: int = 20_000, n_step: int = 1, delta: float = 0.8,
+                     target: str = "bootstrapped", gamma: float = 0.9, seed: int = 0,
+                     return_networks: bool = False):  # fmt: skip
+    """
+    Fit the NSR model under the shipped experts and return ``D`` per robot per floor cell (:class:`Row`).
+
+    :param return_networks: also return the fitted NSR networks (numpy, one per robot)
+    """
+    model, visits = fit_nsr_model(env_id, nsr_steps, n_step, delta, target, gamma, seed)
+    networks = model.numpy_networks()
+    rows = distance_table(env_id, networks, visits)
+    return (rows, networks) if return_networks else rows
+
+
+def largest(rows: list[Row], agent: str, k: int = TOP_K) -> list[Row]:
+    """The ``k`` cells of largest ``D`` of one robot, largest first."""
+    return sorted((r for r in rows if r.agent == agent), key=lambda r: -r.D)[:k]
+
+
+def write_csv(rows: list[Row], path: Path) -> Path:
+    with open(path, "w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(CSV_COLUMNS)
+        for r in rows:
+            writer.writerow([r.agent, r.row, r.col, r.visits, f"{r.D:.6f}"])
+    return path
+
+
+def top_table(rows: list[Row]) -> str:
+    """Per robot, its ``TOP_K`` cells of largest ``D`` and their distance to the doorway."""
+    lines = [("agent", "rank", "cell", "D", "doorway distance", "visits")]
+    for agent in dict.fromkeys(r.agent for r in rows):
+        for rank, r in enumerate(largest(rows, agent), 1):
+            lines.append((agent, str(rank), f"({r.row}, {r.col})", f"{r.D:.4f}", str(r.doorway_distance), str(r.visits)))
+    widths = [max(len(line[i]) for line in lines) for i in range(len(lines[0]))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in lines)
+
+
+# ------------------------------------------------------------------------------------------------ episode
+def greedy_episode(env_id: str, tau: float | None, model=None, nsr_networks=None, seed: int = 0) -> dict[str, Any]:
+    """
+    One greedy episode under the router in route mode (joint rule).
+
+    :param model: a trained NSRVDN / NSRQMIX: its team acts, its router settings are used (``tau`` overrides)
+    :param nsr_networks: without a model, the NSR networks of the router; the team's action is then the experts'
+        own greedy action, so ``routed`` only tells where ``max_i D_i <= tau``
+
+    :return: ``paths`` (per robot, the cells from the start to the end), ``routed`` (per robot, one bool per
+        step), ``distances`` (per step, ``D`` per robot), ``team_return``
+    """
+    vec_env = make_router_vec_env(env_id, seed)
+    router = _router(vec_env)
+    if model is not None:
+        model.configure_router(vec_env)
+        if tau is not None:
+            vec_env.env_method("configure", tau=tau)
+        vec_env.env_method("set_mode", "route")
+    else:
+        router.set_nsr_networks(nsr_networks)
+        router.configure(tau=1.0 if tau is None else tau, rule="joint")
+        router.set_mode("route")
+    obs = vec_env.reset()
+    local = router._local_obs  # the views the first step starts from
+    paths = [[cell] for cell in positions_of(local)]
+    routed, distances, team_return = [], [], 0.0
+    threshold = router.tau
+    while True:
+        if model is not None:
+            action, _ = model.predict(obs, deterministic=True)
+        else:
+            action = router.expert_q_values(router._local_obs).argmax(axis=1)[None]
+        obs, reward, dones, infos = vec_env.step(action)
+        info = infos[0]
+        team_return += float(reward[0])
+        distances.append(np.asarray(info["nsr_distance"]))
+        routed.append(np.asarray(info["routed"], dtype=bool))
+        for path, cell in zip(paths, positions_of(info["local_obs"])):
+            path.append(cell)
+        if dones[0]:
+            break
+    vec_env.close()
+    return {"paths": paths, "routed": np.array(routed), "distances": np.array(distances), "team_return": team_return,
+            "tau": threshold}  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------------ figures
+def _draw_walls(ax, layout) -> None:
+    from matplotlib.patches import Rectangle
+
+    height, width = layout.shape
+    for row, col in np.argwhere(layout.walls):
+        ax.add_patch(Rectangle((col - 0.5, row - 0.5), 1, 1, color="0.15", zorder=2))
+    for row, col in layout.doorways:
+        ax.add_patch(Rectangle((col - 0.5, row - 0.5), 1, 1, fill=False, edgecolor="tab:blue", linewidth=2.5, hatch="//", zorder=3))
+    ax.set(xlim=(-0.5, width - 0.5), ylim=(height - 0.5, -0.5), xticks=range(width), yticks=range(height))
+    ax.set_aspect("equal")
+
+
+def plot_similarity(rows: list[Row], layout, env_id: str, output: Path, subtitle: str = "") -> Path:
+    """One heatmap of ``D`` per robot (walls dark, doorway hatched, the top cells numbered), one colour bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    agents = list(dict.fromkeys(r.agent for r in rows))
+    vmax = max(r.D for r in rows) or 1.0
+    fig, axes = plt.subplots(1, len(agents), figsize=(5.2 * len(agents) + 1.0, 4.2), squeeze=False)
+    for ax, agent in zip(axes[0], agents):
+        grid = np.full(layout.shape, np.nan)
+        for r in rows:
+            if r.agent == agent:
+                grid[r.row, r.col] = r.D
+        image = ax.imshow(grid, cmap="viridis", vmin=0.0, vmax=vmax, interpolation="nearest")
+        _draw_walls(ax, layout)
+        for rank, r in enumerate(largest(rows, agent), 1):
+            ax.text(r.col, r.row, str(rank), ha="center", va="center", color="white", fontsize=9, fontweight="bold", zorder=4)
+        goal = layout.goals[agent]
+        ax.text(goal[1], goal[0], "G", ha="center", va="center", color="red", fontsize=9, zorder=4)
+        ax.set_title(f"{agent}: D = |R - max q|")
+    fig.colorbar(image, ax=axes[0].tolist(), label="D", shrink=0.85)
+    fig.suptitle(f"{env_id}{': ' + subtitle if subtitle else ''} (doorway hatched, 1-{TOP_K}: largest D, G: goal)", fontsize=10)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=120)
+    plt.close(fig)
+    return output
+
+
+def plot_trajectory(episode: dict[str, Any], layout, agents: list[str], env_id: str, output: Path, title: str,
+                    labels: tuple[str, str] = ("routed (expert)", "learned (team)")) -> Path:  # fmt: skip
+    """Each robot's path: routed steps solid, learned (team) steps dashed (``labels``: their legend names)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    colours = ["tab:red", "tab:green", "tab:purple", "tab:orange"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    ax.imshow(np.where(layout.walls, np.nan, 0.0), cmap="Greys", vmin=0, vmax=4)
+    _draw_walls(ax, layout)
+    for i, (agent, path) in enumerate(zip(agents, episode["paths"])):
+        offset = (i - (len(agents) - 1) / 2) * 0.12
+        colour = colours[i % len(colours)]
+        for step, (a, b) in enumerate(zip(path[:-1], path[1:])):
+            routed = bool(episode["routed"][step][i])
+            if a == b:  # stood still (or blocked)
+                ax.plot(a[1] + offset, a[0] + offset, "o", color=colour, markersize=4, fillstyle="full" if routed else "none", zorder=5)
+                continue
+            ax.plot([a[1] + offset, b[1] + offset], [a[0] + offset, b[0] + offset], color=colour, linewidth=2,
+                    linestyle="-" if routed else "--", zorder=5)  # fmt: skip
+        ax.plot(path[0][1] + offset, path[0][0] + offset, "s", color=colour, markersize=8, zorder=6)
+        goal = layout.goals[agent]
+        ax.plot(goal[1], goal[0], "*", color=colour, markersize=13, zorder=6)
+    handles = [Line2D([], [], color="k", linestyle="-", label=labels[0]),
+               Line2D([], [], color="k", linestyle="--", label=labels[1])]  # fmt: skip
+    handles += [Line2D([], [], color=colours[i], marker="s", linestyle="", label=f"{a} (start ■, goal ★)") for i, a in enumerate(agents)]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8)
+    ax.set_title(f"{env_id}: {title}", fontsize=10)
+    fig.tight_layout()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=120)
+    plt.close(fig)
+    return output
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+def write_similarity(model, env_id: str, out: Path) -> Path:
+    """The heatmap of ``D`` per cell of a trained NSR model (``similarity_<env>.png`` in ``out``); its path."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows = distance_table(env_id, model.nsr_model.numpy_networks())
+    vec_env = make_router_vec_env(env_id)
+    layout = grid_of(vec_env).layout
+    vec_env.close()
+    write_csv(rows, out / f"similarity_{env_id}.csv")
+    return plot_similarity(rows, layout, env_id, out / f"similarity_{env_id}.png", f"NSR model of {type(model).__name__}")
+
+
+# ------------------------------------------------------------------------------------------------ predator-prey
+PREY_DISTANCE_BINS = (0.0, 0.25, 0.5, 1.0, 1.5, np.inf)
+
+
+def prey_distance_profile(nsr_steps: int, n_step: int, delta: float, target: str, gamma: float, seed: int) -> list[dict]:
+    """
+    Fit the NSR model on ``PredatorPrey-v0`` under the experts, then the mean ``D`` of the visited adversary
+    views by the adversary's distance to the prey (its local view holds the prey's relative position).
+    """
+    import torch as th
+
+    from sb3_nsr.transfer.nsr import NSRCollector, NSRModel, nsr_distance
+
+    vec_env = make_router_vec_env("PredatorPrey-v0", seed)
+    router = _router(vec_env)
+    router.set_mode("experts", delta)
+    router.configure(report_start_views=True)
+    collector = NSRCollector(gamma, n_step, target)
+    vec_env.reset()
+    action = np.zeros((1, router.n_agents), dtype=np.int64)  # ignored: the router picks every action
+    for _ in range(nsr_steps):
+        _, _, dones, infos = vec_env.step(action)
+        collector.add(dones, infos)
+    vec_env.close()
+    views, targets = collector.samples()
+    th.manual_seed(seed)
+    model = NSRModel(_one_view_space(router), router.n_agents)
+    model.fit(views, targets, seed=seed)
+    distances, prey_distances = [], []
+    for i, network in enumerate(model.numpy_networks()):
+        agent_views = views[:, i]
+        distances.append(nsr_distance(network(agent_views)[:, 0], router.experts[i](agent_views)))
+        prey_distances.append(np.linalg.norm(agent_views[:, 8:10], axis=1))  # the view's prey_rel_pos
+    d, prey = np.concatenate(distances), np.concatenate(prey_distances)
+    rows = []
+    for low, high in zip(PREY_DISTANCE_BINS[:-1], PREY_DISTANCE_BINS[1:]):
+        inside = (prey >= low) & (prey < high)
+        rows.append({"target": target, "n_step": n_step, "distance_bin": f"{low:g}-{high:g}",
+                     "samples": int(inside.sum()), "D_mean": float(d[inside].mean()) if inside.any() else float("nan")})  # fmt: skip
+    return rows
+
+
+def main_predator_prey(args: argparse.Namespace, out: Path) -> int:
+    rows = prey_distance_profile(args.nsr_steps, args.n_step, args.delta, args.target, args.gamma, args.seed)
+    path = out / "similarity_PredatorPrey-v0.csv"
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"{'distance to the prey':>22}  {'samples':>8}  {'mean D':>7}")
+    for row in rows:
+        print(f"{row['distance_bin']:>22}  {row['samples']:>8}  {row['D_mean']:7.3f}")
+    print(f"wrote {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m zoo.similarity``: write the heatmap, the CSV and the episode figure; print the top cells."""
+    args = get_parser().parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.env == "PredatorPrey-v0":
+        return main_predator_prey(args, out)
+    model = None
+    if args.trained_agent:
+        model = load_trained_agent(args.trained_agent)
+        rows = distance_table(args.env, model.nsr_model.numpy_networks())
+        subtitle = f"NSR model of {Path(args.trained_agent).name}"
+    else:
+        rows, networks = similarity_table(args.env, args.nsr_steps, args.n_step, args.delta, args.target, args.gamma,
+                                          args.seed, return_networks=True)  # fmt: skip
+        subtitle = f"{args.target}, N={args.n_step}, delta={args.delta}, gamma={args.gamma}, {args.nsr_steps} NSR steps, seed {args.seed}"
+    vec_env = make_router_vec_env(args.env)
+    grid = grid_of(vec_env)
+    layout, agents = grid.layout, list(grid.possible_agents)
+    vec_env.close()
+    csv_path = write_csv(rows, out / f"similarity_{args.env}.csv")
+    heatmap = plot_similarity(rows, layout, args.env, out / f"similarity_{args.env}.png", subtitle)
+
+    if model is not None:
+        episode = greedy_episode(args.env, args.tau, model, seed=args.seed)
+        title = f"greedy episode of the trained team (tau={episode['tau']:g}), return {episode['team_return']:g}"
+        labels = ("routed (expert)", "learned (team)")
+    else:
+        tau = 1.0 if args.tau is None else args.tau
+        episode = greedy_episode(args.env, tau, nsr_networks=networks, seed=args.seed)
+        title = f"experts' greedy path under the router, tau={tau:g}; return {episode['team_return']:g}"
+        labels = ("max D <= tau (routed)", "max D > tau (team would act)")
+    trajectory = plot_trajectory(episode, layout, agents, args.env, out / f"trajectory_{args.env}.png", title, labels)
+    print(top_table(rows))
+    routed = episode["routed"]
+    print(f"episode: {len(routed)} steps, routed fraction {routed.mean():.3f}, team return {episode['team_return']:g}")
+    for path in (csv_path, heatmap, trajectory):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""How many env steps each learner needs to solve a grid world, transfer phases included.
+
+    python -m zoo.steps_to_solve [--env GridWorldMap1-v0] [--algos vdn qmix nsr_vdn nsr_qmix] [--seeds 0 1 2]
+                                 [--workers 2] [--out benchmarks/steps_to_solve_<env>] [-params k:v ...]
+
+Every run uses its algorithm's shipped entry of ``hyperparams/<algo>.yml`` (``-params`` overrides, for all
+algorithms that accept them) and stops when one greedy episode reaches the optimal team return (both robots at
+their goals, no collision: 20); the task and the greedy policy are deterministic, so one episode decides. The
+transfer learners are evaluated as they act: the team under the router, with their experts and NSR networks.
+Runs go in separate processes, ``--workers`` at a time; each finished run is appended to ``<out>.csv`` at
+once (a rerun skips the runs already there), and the end writes ``<out>.png`` and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import inspect
+import multiprocessing
+import time
+from pathlib import Path
+
+import numpy as np
+
+OPTIMAL_RETURN = 20.0
+FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds"]
+
+
+def run(env_id: str, algo: str, seed: int, overrides: dict) -> dict:
+    """One learning run until solved or out of budget; returns its CSV row."""
+    import torch as th
+    from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from zoo.callbacks import RoutedEvalCallback
+    from zoo.hyperparams import shipped_arguments
+    from zoo.registry import ALGOS
+
+    th.set_num_threads(1)
+    algo_class = ALGOS[algo].algo_class
+    settings, hyperparams = shipped_arguments(algo, algo_class, env_id)
+    parameters = inspect.signature(algo_class).parameters
+    accepted = {key: value for key, value in overrides.items() if key in parameters}
+    wrapper = settings.get("env_wrapper")
+    env = make_vec_env(env_id, n_envs=settings["n_envs"], seed=seed, wrapper_class=wrapper)
+    model = algo_class(settings["policy"], env, seed=seed, **{**hyperparams, **accepted})
+    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + 10_000, wrapper_class=wrapper)
+    stop = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_RETURN - 0.1)
+    evaluation = RoutedEvalCallback(eval_env, callback_on_new_best=stop, eval_freq=max(1_000 // settings["n_envs"], 1),
+                                n_eval_episodes=1, verbose=0)  # fmt: skip
+    start = time.perf_counter()
+    model.learn(settings["n_timesteps"], callback=evaluation)
+    routed = getattr(model, "routed_fraction", float("nan"))
+    return {
+        "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= OPTIMAL_RETURN - 0.1,
+        "steps": model.num_timesteps, "budget": settings["n_timesteps"], "routed_fraction": round(routed, 3),
+        "seconds": round(time.perf_counter() - start, 1),
+    }  # fmt: skip
+
+
+def _run_job(job: tuple) -> dict:
+    return run(*job)
+
+
+def read_rows(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def plot(rows: list[dict], algos: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for x, algo in enumerate(algos):
+        steps = [int(r["steps"]) for r in rows if r["algo"] == algo]
+        solved = [r["solved"] == "True" for r in rows if r["algo"] == algo]
+        if not steps:
+            continue
+        ax.bar(x, np.mean(steps), color="tab:blue" if algo.startswith("nsr") else "tab:gray", alpha=0.6)
+        ax.scatter([x] * len(steps), steps, c=["black" if s else "red" for s in solved], zorder=3, s=14)
+    ax.set_xticks(range(len(algos)), algos)
+    ax.set_ylabel("env steps to solve (red: not solved)")
+    ax.set_title(f"{rows[0]['env']}: steps to the optimal greedy return" if rows else "")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    from zoo.train import StoreDict
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="GridWorldMap1-v0")
+    parser.add_argument("--algos", nargs="+", default=["vdn", "qmix", "nsr_vdn", "nsr_qmix"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=None, help="path without suffix (default benchmarks/steps_to_solve_<env>)")
+    parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
+    args = parser.parse_args()
+
+    out = args.out or Path("benchmarks") / f"steps_to_solve_{args.env}"
+    csv_path, png_path = Path(f"{out}.csv"), Path(f"{out}.png")
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    done = {(r["env"], r["algo"], int(r["seed"])) for r in read_rows(csv_path)}
+    jobs = [(args.env, a, s, args.hyperparams) for s in args.seeds for a in args.algos if (args.env, a, s) not in done]
+    print(f"{len(jobs)} runs to go ({len(done)} already in {csv_path})", flush=True)
+    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
+    with context.Pool(args.workers, maxtasksperchild=1) as pool:
+        for row in pool.imap_unordered(_run_job, jobs):
+            new_file = not csv_path.is_file()
+            with open(csv_path, "a", newline="") as f:
+                writer = csv.DictWriter(f, FIELDS)
+                if new_file:
+                    writer.writeheader()
+                writer.writerow(row)
+            print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
+                  f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
+
+    rows = [r for r in read_rows(csv_path) if r["env"] == args.env]
+    plot(rows, args.algos, png_path)
+    print(f"\n| algo | steps to solve, per seed | mean | solved |\n|---|---|---:|---:|")
+    for algo in args.algos:
+        mine = sorted((r for r in rows if r["algo"] == algo), key=lambda r: int(r["seed"]))
+        steps = [int(r["steps"]) for r in mine]
+        if steps:
+            solved = sum(r["solved"] == "True" for r in mine)
+            print(f"| {algo} | {', '.join(f'{s:,}' for s in steps)} | {np.mean(steps):,.0f} | {solved}/{len(mine)} |")
+    print(f"\nWrote {csv_path} and {png_path}")
+
+
+if __name__ == "__main__":
+    main()
