@@ -296,14 +296,10 @@ def test_local_view_is_the_source_task_observation(map_name, robot):
 
 
 @pytest.mark.parametrize("env_id", sorted(SOURCE_IDS.values()))
-def test_source_task_env_checkers(env_id):
+def test_source_task_env_checkers(env_id, check_small_image_env):
     for checker in (gym_check_env, sb3_check_env):
         env = gym.make(env_id).unwrapped
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            checker(env)
-        messages = [str(w.message) for w in caught]
-        assert all("minimal resolution for an image is 36x36" in m for m in messages), messages
+        check_small_image_env(checker, env)
     env = gym.make(env_id, random_starts=True).unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

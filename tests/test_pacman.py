@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -367,22 +366,14 @@ def test_one_chasing_ghost_catches_pacman_often():
 
 
 @pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
-def test_source_task_env_checkers(render_mode):
+def test_source_task_env_checkers(render_mode, check_small_image_env):
     # gym.make gives the env a spec, which Gymnasium's checker needs to try the other render modes.
     for checker in (gym_check_env, sb3_check_env):
         env = gym.make("PacManSingleGhost-v0", render_mode=render_mode).unwrapped
         assert isinstance(env, SingleAgentEnv)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            checker(env)
-        messages = [str(w.message) for w in caught]
-        assert all("minimal resolution for an image is 36x36" in m for m in messages), messages
+        check_small_image_env(checker, env)
     env = SingleAgentEnv(pacman_v0.parallel_env(num_ghosts=1, render_mode=render_mode))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        sb3_check_env(env)
-    messages = [str(w.message) for w in caught]
-    assert all("minimal resolution for an image is 36x36" in m for m in messages), messages
+    check_small_image_env(sb3_check_env, env)
 
 
 def test_team_id_builds():
@@ -498,15 +489,11 @@ def player(**kwargs) -> pacman_v0.PacManPlayerEnv:
 
 
 @pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
-def test_player_env_checkers(render_mode):
+def test_player_env_checkers(render_mode, check_small_image_env):
     for checker in (gym_check_env, sb3_check_env):
         env = gym.make("PacManPlayer-v0", render_mode=render_mode).unwrapped
         assert isinstance(env, pacman_v0.PacManPlayerEnv)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            checker(env)
-        messages = [str(w.message) for w in caught]
-        assert all("minimal resolution for an image is 36x36" in m for m in messages), messages
+        check_small_image_env(checker, env)
 
 
 def test_player_spaces_and_dynamics_of_the_team_task():

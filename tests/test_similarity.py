@@ -17,8 +17,8 @@ ENV = "GridWorldMap1-v0"
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = parse_layout(MAPS["map1"])
 FLOOR = {tuple(int(x) for x in c) for c in np.argwhere(~LAYOUT.walls)}
-# Measured (bootstrapped, N=1, delta 0.8, gamma 0.9, seeds 0-2, 5k-40k NSR steps): robot 1's two largest D lie
-# on the doorway and the cell before it at every budget; the 3rd / 4th do not (see the xfail below).
+# Measured (bootstrapped, N=1, delta 0.8, gamma 0.9, random NSR-phase starts, seeds 0-2, 10k and 20k NSR steps):
+# robot 1's two largest D lie on the doorway and the cell before it; the 3rd / 4th do not (see the xfail below).
 CI_NSR_STEPS = 10_000
 
 

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sys
 from pathlib import Path
@@ -14,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE
+from sb3_nsr.envs.opponents import use_expert_dir
 from zoo.hyperparams import UsageError
 from zoo.train import Parser, StoreDict
 
@@ -162,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
 
     th.set_num_threads(1)
     if args.expert_dir:
-        os.environ[EXPERT_DIR_VARIABLE] = args.expert_dir
+        use_expert_dir(args.expert_dir)
     try:
         play(args)
     except UsageError as exc:

@@ -22,7 +22,7 @@ import numpy as np
 import optuna
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
@@ -233,8 +233,7 @@ class ExperimentManager:
         if args.eval_freq > 0:
             eval_env = self.create_envs(args.n_eval_envs, eval_env=True)
             # NSR models: the eval env's routers get the model's NSR networks and route mode before each evaluation.
-            eval_class = RoutedEvalCallback if hasattr(model, "configure_router") else EvalCallback
-            callbacks.append(eval_class(
+            callbacks.append(RoutedEvalCallback(
                 eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // self.n_envs, 1),
                 best_model_save_path=str(save_path), log_path=str(save_path), deterministic=True, verbose=args.verbose,
             ))  # fmt: skip

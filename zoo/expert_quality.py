@@ -10,7 +10,6 @@ Prints the Markdown table of ``BENCHMARKS.md``. Every policy plays the same seed
 from __future__ import annotations
 
 import argparse
-import os
 from typing import Callable
 
 import gymnasium as gym
@@ -18,7 +17,8 @@ import numpy as np
 
 import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0
-from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
+from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
+from sb3_nsr.envs.opponents import use_expert_dir
 
 Policy = Callable[[np.ndarray], int]
 
@@ -80,8 +80,8 @@ def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_
 
 def shipped_policy(env_id: str) -> Policy:
     """The greedy policy of the shipped zip (read with numpy, as the tasks read their opponents)."""
-    normalize = env_id.startswith(("GridWorld", "PacMan"))  # uint8 image observations
-    return GreedyQPolicy(model_path(env_id), normalize_images=normalize)
+    image = gym.make(env_id).observation_space.dtype == np.uint8  # SB3 divides uint8 images by 255
+    return shipped_greedy_policy(env_id, normalize_images=image)
 
 
 def random_policy(env_id: str, seed: int = 0) -> Policy:
@@ -159,7 +159,7 @@ def main() -> None:
     parser.add_argument("--expert-dir", default=None, help="folder of the policies (default: the shipped zoo/experts)")
     args = parser.parse_args()
     if args.expert_dir:
-        os.environ[EXPERT_DIR_VARIABLE] = args.expert_dir
+        use_expert_dir(args.expert_dir)
 
     print(f"{args.episodes} episodes per policy, seeds 0-{args.episodes - 1}\n")
     print("| task | what succeeds | shipped DQN: success, mean length | scripted | random |")

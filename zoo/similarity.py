@@ -92,12 +92,11 @@ def make_router_vec_env(env_id: str, seed: int | None = None):
 
 
 def _router(vec_env):
+    from stable_baselines3.common.env_util import unwrap_wrapper
+
     from wrappers import NSRRouter
 
-    env = vec_env.envs[0]
-    while not isinstance(env, NSRRouter):
-        env = env.env
-    return env
+    return unwrap_wrapper(vec_env.envs[0], NSRRouter)
 
 
 def grid_of(vec_env):

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
 from typing import Any, NoReturn
 
-from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE
+from sb3_nsr.envs.opponents import use_expert_dir
 from zoo.hyperparams import UsageError, parse_cli_value
 
 
@@ -82,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     th.set_num_threads(args.num_threads)
     if args.expert_dir:
         # An environment variable reaches the tasks built in SubprocVecEnv workers too.
-        os.environ[EXPERT_DIR_VARIABLE] = args.expert_dir
+        use_expert_dir(args.expert_dir)
     try:
         for module in args.gym_packages:
             try:

@@ -31,7 +31,7 @@ from pathlib import Path
 import gymnasium as gym
 import yaml
 
-from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, SHIPPED_EXPERT_DIR, model_path
+from sb3_nsr.envs.opponents import SHIPPED_EXPERT_DIR, model_path, use_expert_dir
 from zoo.expert_quality import SHIPPED, TRAINED_AGAINST, evaluate, shipped_policy
 
 # Which shipped policy each task's dynamics use; it must be trained (or present in --out) first.
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval-episodes", type=int, default=200, help="evaluation episodes for the metadata")
     args = parser.parse_args(argv)
     # The tasks trained and evaluated here read their opponents from --out.
-    os.environ[EXPERT_DIR_VARIABLE] = str(args.out)
+    use_expert_dir(args.out)
 
     start = time.perf_counter()
     for stage in stages(args.tasks, args.out):

@@ -36,6 +36,11 @@ def expert_dir() -> Path:
     return Path(os.environ.get(EXPERT_DIR_VARIABLE) or SHIPPED_EXPERT_DIR)
 
 
+def use_expert_dir(folder: str | Path) -> None:
+    """Read experts and opponents from ``folder`` from now on, in this process and the ones it starts."""
+    os.environ[EXPERT_DIR_VARIABLE] = str(folder)
+
+
 def model_path(env_id: str, folder: str | Path | None = None) -> Path:
     """Where the policy trained on ``env_id`` lives: ``<folder>/<env_id>/<env_id>.zip``."""
     return Path(folder or expert_dir()) / env_id / f"{env_id}.zip"

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from gymnasium import spaces
+from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
@@ -34,7 +35,7 @@ class RoutedTeam(ValueDecomposition):
                     "make_vec_env(env_id, n_envs, wrapper_class=wrappers.NSRRouter) (the shipped experts), or "
                     "pass an env id or a Gymnasium env"
                 )
-        elif not _is_routed(env):
+        elif not is_wrapped(env, NSRRouter):
             env = NSRRouter(Monitor(env) if monitor_wrapper else env)
         return ValueDecomposition._wrap_env(env, verbose, monitor_wrapper)
 
@@ -72,12 +73,4 @@ class RoutedTeam(ValueDecomposition):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_current_phase"]
-
-
-def _is_routed(env: Any) -> bool:
-    while env is not None:
-        if isinstance(env, NSRRouter):
-            return True
-        env = getattr(env, "env", None)
-    return False
 
