@@ -43,7 +43,8 @@ GridWorldMap1-v0:
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64], share_parameters=False)"
   env_wrapper: wrappers.NSRRouter
-  nsr_tau: 1.0
+  # 0.75, not 1.0: at 1.0 seed 0 was not solved in 200,000 steps (BENCHMARKS.md, transfer on the grid world).
+  nsr_tau: 0.75
   n_step: 1
   delta: 0.8
   nsr_steps: 10000

@@ -20,11 +20,9 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
-from stable_baselines3.common.env_util import make_vec_env
 
 from zoo.callbacks import RoutedEvalCallback
-from zoo.hyperparams import shipped_arguments
-from zoo.registry import ALGOS
+from zoo.runs import shipped_run
 
 ENV_ID = "GridWorldMap1-v0"
 OPTIMAL_RETURN = 20.0
@@ -54,17 +52,14 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(1)
 
-    algo_class = ALGOS[args.algo].algo_class
-    settings, hyperparams = shipped_arguments(args.algo, algo_class, ENV_ID)
-    budget = args.budget or settings["n_timesteps"]
-    wrapper = settings.get("env_wrapper")
-    env = make_vec_env(ENV_ID, n_envs=settings["n_envs"], seed=args.seed, wrapper_class=wrapper)
-    model = algo_class(settings["policy"], env, seed=args.seed, **hyperparams)
+    overrides = {"n_timesteps": args.budget} if args.budget else {}
+    shipped = shipped_run(args.algo, ENV_ID, args.seed, overrides)
+    model, budget = shipped.model, shipped.n_timesteps
     transfer = hasattr(model, "configure_router")
-    eval_env = make_vec_env(ENV_ID, n_envs=1, seed=args.seed, wrapper_class=wrapper, env_kwargs={"render_mode": "ansi"})
+    eval_env = shipped.make_eval_env(args.seed, render_mode="ansi")
     solved = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_RETURN - 0.1)
     evaluation = RoutedEvalCallback(
-        eval_env, callback_on_new_best=solved, eval_freq=max(1_000 // settings["n_envs"], 1), n_eval_episodes=1, verbose=0
+        eval_env, callback_on_new_best=solved, eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0
     )
     name = args.algo.upper().replace("_", "-")
     print(f"Training {name} on {ENV_ID} (two robots, one doorway), hyperparameters from hyperparams/{args.algo}.yml"

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import inspect
 import multiprocessing
 import time
 from pathlib import Path
@@ -30,30 +29,22 @@ def run(env_id: str, algo: str, seed: int, overrides: dict) -> dict:
     """One learning run until solved or out of budget; returns its CSV row."""
     import torch as th
     from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
-    from stable_baselines3.common.env_util import make_vec_env
 
     from zoo.callbacks import RoutedEvalCallback
-    from zoo.hyperparams import shipped_arguments
-    from zoo.registry import ALGOS
+    from zoo.runs import shipped_run
 
     th.set_num_threads(1)
-    algo_class = ALGOS[algo].algo_class
-    settings, hyperparams = shipped_arguments(algo, algo_class, env_id)
-    parameters = inspect.signature(algo_class).parameters
-    accepted = {key: value for key, value in overrides.items() if key in parameters}
-    wrapper = settings.get("env_wrapper")
-    env = make_vec_env(env_id, n_envs=settings["n_envs"], seed=seed, wrapper_class=wrapper)
-    model = algo_class(settings["policy"], env, seed=seed, **{**hyperparams, **accepted})
-    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + 10_000, wrapper_class=wrapper)
+    shipped = shipped_run(algo, env_id, seed, overrides)
+    model = shipped.model
     stop = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_RETURN - 0.1)
-    evaluation = RoutedEvalCallback(eval_env, callback_on_new_best=stop, eval_freq=max(1_000 // settings["n_envs"], 1),
-                                n_eval_episodes=1, verbose=0)  # fmt: skip
+    evaluation = RoutedEvalCallback(shipped.make_eval_env(seed), callback_on_new_best=stop,
+                                    eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0)  # fmt: skip
     start = time.perf_counter()
-    model.learn(settings["n_timesteps"], callback=evaluation)
+    model.learn(shipped.n_timesteps, callback=evaluation)
     routed = getattr(model, "routed_fraction", float("nan"))
     return {
         "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= OPTIMAL_RETURN - 0.1,
-        "steps": model.num_timesteps, "budget": settings["n_timesteps"], "routed_fraction": round(routed, 3),
+        "steps": model.num_timesteps, "budget": shipped.n_timesteps, "routed_fraction": round(routed, 3),
         "seconds": round(time.perf_counter() - start, 1),
     }  # fmt: skip
 

@@ -1,0 +1,81 @@
+"""``python -m zoo.benchmark``: the table's arithmetic by hand, and the small budget end to end (its numbers mean nothing)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from zoo import benchmark
+from zoo.benchmark import Curves, Experiment
+
+
+def curves(returns: list[list[float]], algo: str, steps_per_second: float = 100.0) -> Curves:
+    returns = np.asarray(returns, dtype=float)
+    timesteps = np.arange(1, returns.shape[1] + 1) * 1_000
+    results = [{"algo": algo, "steps_per_second": steps_per_second} for _ in returns]
+    return Curves(timesteps, returns, results)
+
+
+def test_final_return_and_steps_to_threshold():
+    c = curves([[-10, -8, -4, -2, -2, -2], [-10, -6, -6, -4, -2, 0]], "vdn")
+    np.testing.assert_allclose(c.mean, [-10, -7, -5, -3, -2, -1])
+    np.testing.assert_allclose(c.final, [-2, -2])  # the last three evaluations of each seed
+    assert benchmark.steps_to_threshold(c, -5.0) == 3_000  # the first point of the seed mean at or above
+    assert benchmark.steps_to_threshold(c, 0.0) is None
+
+
+def test_experiment_table_by_hand():
+    # Floor -10 (the lowest mean point), best final return 0 (nsr_vdn), so the threshold is -1.
+    table = {
+        "vdn": curves([[-10, -8, -6, -4, -2, -1, -1, -1]], "vdn"),
+        "nsr_vdn": curves([[-5, -1, 0, 0, 0, 0, 0, 0]], "nsr_vdn"),
+        "dvft_vdn": curves([[-9, -9, -9, -9, -9, -9, -9, -9]], "dvft_vdn"),
+    }
+    lines = benchmark.experiment_table(Experiment("x", "Figure 0", "GridWorldMap1-v0", 8_000, 1), table)
+    assert lines[0] == "Floor -10.00, best final return 0.00, so the 90% threshold is -1.00."
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in lines[4:]}
+    assert rows["vdn"][4] == "6,000"
+    assert rows["nsr_vdn"][4] == "2,000"
+    assert rows["nsr_vdn"][5] == "3.00"  # VDN's 6,000 steps over NSR-VDN's 2,000
+    assert rows["dvft_vdn"][4] == "not reached"
+    assert rows["dvft_vdn"][5] == "transfer not reached"
+    assert rows["nsr_vdn"][3] == "0.00 +- 0.00"
+    assert rows["vdn"][2] == "-8.00"  # the jump start: the mean at 15% of the budget (1,200 -> the 2,000 point)
+
+
+def test_unknown_experiment_is_refused(tmp_path):
+    with pytest.raises(SystemExit):
+        benchmark.main(["--only", "grid_map3", "--out", str(tmp_path)])
+
+
+@pytest.mark.timeout(900)
+def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
+    argv = ["--budget", "small", "--seeds", "2", "--workers", "2", "--out", str(tmp_path)]
+    assert benchmark.main(argv) == 0
+    experiments = benchmark.SUITES["paper"]
+    n_runs = sum(len(e.variants) for e in experiments) * 2
+    results = sorted(tmp_path.glob("runs/*/*/seed_*/result.json"))
+    assert len(results) == n_runs
+    for path in results:
+        result = json.loads(path.read_text())
+        assert result["steps"] >= benchmark.SMALL_BUDGET["n_timesteps"]
+        evaluations = np.load(path.parent / "evaluations.npz")
+        assert len(evaluations["timesteps"]) == benchmark.N_EVALUATIONS
+    report = (tmp_path / "report.md").read_text()
+    for experiment in experiments:
+        assert (tmp_path / "figures" / f"{experiment.name}.png").is_file()
+        assert f"({experiment.name})" in report
+        for label in experiment.variants:
+            assert f"| {label} | 2 |" in report
+    for env_id in ("GridWorldMap1-v0", "GridWorldMap2-v0"):  # Figures 5 and 6(b) from the seed-0 NSR-QMIX runs
+        assert (tmp_path / "figures" / f"similarity_{env_id}.png").is_file()
+        assert (tmp_path / "figures" / f"trajectory_{env_id}.png").is_file()
+
+    capsys.readouterr()
+    results[0].unlink()  # as if the suite had been killed during that run
+    assert benchmark.main(argv) == 0
+    assert f"{n_runs} runs, {n_runs - 1} already finished, 1 to go" in capsys.readouterr().out
+    assert results[0].is_file()
+    assert len((tmp_path / "invocations.jsonl").read_text().splitlines()) == 2

@@ -1,0 +1,348 @@
+"""The paper's experiments on our tasks, in one command: learning curves, tables and figures.
+
+    python -m zoo.benchmark --suite paper [--seeds 5] [--budget small|full] [--workers 2] [--out DIR]
+                            [--only grid_map1 ...] [--report-only]
+
+Each experiment trains every algorithm on one task, each seed in its own process (``--workers`` at a time),
+from the algorithm's shipped entry of ``hyperparams/<algo>.yml``. The total steps include the NSR phase and
+DVFT's pre-training, as in the paper. Every ``budget / 20`` steps the greedy team plays evaluation episodes;
+the transfer learners play under their router, as they act. SB3's ``EvalCallback`` writes the curve to
+``DIR/runs/<experiment>/<label>/seed_<k>/evaluations.npz`` as it goes, and ``result.json`` marks a finished
+run. A rerun skips the finished runs, so a killed suite resumes where it stopped. At the end, or with
+``--report-only``, the command writes one figure per experiment and ``DIR/report.md``:
+
+* the steps at which the seed-mean curve first reaches 90% of the way from the experiment's lowest mean
+  evaluation return to its best final return (the paper's returns are negative on predator-prey, so "90% of the
+  best return" is measured from the floor);
+* the final return: the mean of a run's last three evaluations, then the mean and std over seeds;
+* each baseline's steps divided by those of its transfer variants;
+* training steps per second, per run, and the suite's wall time.
+
+``--budget small`` runs the same pipeline with tiny budgets, to check it end to end; its numbers mean nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FAMILIES = {"VDN": ("vdn", "dvft_vdn", "nsr_vdn"), "QMIX": ("qmix", "dvft_qmix", "nsr_qmix")}
+ALL_ALGOS = (*FAMILIES["VDN"], *FAMILIES["QMIX"])
+BASELINE = {algo: family[0] for family in FAMILIES.values() for algo in family}
+#: The paper's thresholds (Figure 7(g-h)). Our predator-prey rewards are the paper's (-1 a step, +10 a capture),
+#: so they are used as they are.
+PAPER_TAUS = (2.0, 3.0, 5.0, 7.0)
+N_EVALUATIONS = 20
+FINAL_EVALUATIONS = 3
+#: The jump start is read at this fraction of the budget: just after the 10,000-step NSR / pre-training phase.
+JUMP_START = 0.15
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """
+    :param name: folder and ``--only`` name
+    :param figure: the paper's figure it reproduces
+    :param env_id: team task
+    :param n_timesteps: the full budget of every run, transfer phases included
+    :param n_eval_episodes: evaluation episodes at each point of the curve (1 on the deterministic grid worlds)
+    :param variants: ``label -> (algo, overrides)``; by default every algorithm with its shipped hyperparameters
+    """
+
+    name: str
+    figure: str
+    env_id: str
+    n_timesteps: int
+    n_eval_episodes: int
+    variants: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=lambda: {a: (a, {}) for a in ALL_ALGOS})
+
+
+def tau_label(algo: str, tau: float) -> str:
+    return f"{algo}_tau{tau:g}"
+
+
+SUITES: dict[str, tuple[Experiment, ...]] = {
+    "paper": (
+        Experiment("grid_map1", "Figure 7(a-b)", "GridWorldMap1-v0", 100_000, 1),
+        Experiment("predator_prey", "Figure 7(e-f)", "PredatorPrey-v0", 100_000, 10),
+        Experiment("tau", "Figure 7(g-h)", "PredatorPrey-v0", 100_000, 10,
+                   {tau_label(a, t): (a, {"nsr_tau": t}) for a in ("nsr_vdn", "nsr_qmix") for t in PAPER_TAUS}),
+        Experiment("pacman", "Figure 8", "PacMan-v0", 100_000, 10),
+        Experiment("grid_map2", "Figure 7(c-d)", "GridWorldMap2-v0", 200_000, 1),
+    ),
+}  # fmt: skip
+#: ``--budget small``: every run this long, with phases and learning starts to match.
+SMALL_BUDGET = {"n_timesteps": 2_000, "nsr_steps": 800, "pretrain_steps": 800, "learning_starts": 200}
+
+
+@dataclass(frozen=True)
+class Job:
+    experiment: str
+    label: str
+    algo: str
+    env_id: str
+    seed: int
+    overrides: dict[str, Any]
+    n_eval_episodes: int
+    run_dir: str
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Train one seed, writing its evaluations as it goes and ``result.json`` at the end."""
+    import torch as th
+
+    from zoo.callbacks import RoutedEvalCallback
+    from zoo.runs import shipped_run
+
+    th.set_num_threads(1)
+    run_dir = Path(job.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    shipped = shipped_run(job.algo, job.env_id, job.seed, job.overrides)
+    eval_every = max(shipped.n_timesteps // N_EVALUATIONS // shipped.n_envs, 1)
+    evaluation = RoutedEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
+                                    eval_freq=eval_every, log_path=str(run_dir), verbose=0)  # fmt: skip
+    start = time.perf_counter()
+    shipped.model.learn(shipped.n_timesteps, callback=evaluation)
+    seconds = time.perf_counter() - start
+    model = shipped.model
+    result = {
+        "experiment": job.experiment, "label": job.label, "algo": job.algo, "env": job.env_id, "seed": job.seed,
+        "overrides": job.overrides, "steps": model.num_timesteps, "seconds": round(seconds, 1),
+        "steps_per_second": round(model.num_timesteps / seconds, 1),
+        "routed_fraction": getattr(model, "routed_fraction", None), "last_return": evaluation.last_mean_reward,
+    }  # fmt: skip
+    if job.seed == 0 and job.env_id.startswith("GridWorld") and job.label == "nsr_qmix":
+        model.save(run_dir / "model.zip")  # the similarity and trajectory figures read it
+    (run_dir / "result.json").write_text(json.dumps(result, indent=1) + "\n")
+    return result
+
+
+def plan(experiments: tuple[Experiment, ...], seeds: int, budget: str, out: Path) -> list[Job]:
+    """Every run of the suite, finished or not."""
+    jobs = []
+    for experiment in experiments:
+        n_episodes = min(experiment.n_eval_episodes, 2) if budget == "small" else experiment.n_eval_episodes
+        for seed in range(seeds):  # seed by seed, so that a suite stopped early has every label's first seeds
+            for label, (algo, variant) in experiment.variants.items():
+                budget_overrides = SMALL_BUDGET if budget == "small" else {"n_timesteps": experiment.n_timesteps}
+                overrides = {**variant, **budget_overrides}
+                run_dir = out / "runs" / experiment.name / label / f"seed_{seed}"
+                jobs.append(Job(experiment.name, label, algo, experiment.env_id, seed, overrides, n_episodes, str(run_dir)))
+    return jobs
+
+
+def _init_worker() -> None:
+    import torch as th
+
+    th.set_num_threads(1)
+
+
+def run_suite(jobs: list[Job], workers: int) -> None:
+    """Run the unfinished jobs, ``workers`` processes at a time, reporting each as it ends."""
+    from tqdm import tqdm
+
+    todo = [job for job in jobs if not (Path(job.run_dir) / "result.json").is_file()]
+    print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already finished, {len(todo)} to go", flush=True)
+    if not todo:
+        return
+    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
+    with context.Pool(workers, initializer=_init_worker) as pool, tqdm(total=len(todo), unit="run") as bar:
+        for result in pool.imap_unordered(run_job, todo):
+            bar.update()
+            bar.write(f"  {result['experiment']} {result['label']} seed {result['seed']}: last evaluation "
+                      f"{result['last_return']:.1f}, {result['steps']:,} steps in {result['seconds']:.0f} s")  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------------ report
+@dataclass
+class Curves:
+    """The finished seeds of one label: evaluation steps and returns (seeds, points)."""
+
+    timesteps: np.ndarray
+    returns: np.ndarray
+    results: list[dict[str, Any]]
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.returns.mean(axis=0)
+
+    @property
+    def final(self) -> np.ndarray:
+        """Per seed: the mean of the last evaluations."""
+        return self.returns[:, -FINAL_EVALUATIONS:].mean(axis=1)
+
+
+def load_curves(out: Path, experiment: str, label: str) -> Curves | None:
+    folder = out / "runs" / experiment / label
+    runs = sorted(p for p in folder.glob("seed_*") if (p / "result.json").is_file()) if folder.is_dir() else []
+    if not runs:
+        return None
+    data = [np.load(p / "evaluations.npz") for p in runs]
+    length = min(len(d["timesteps"]) for d in data)
+    returns = np.stack([d["results"][:length].mean(axis=1) for d in data])
+    results = [json.loads((p / "result.json").read_text()) for p in runs]
+    return Curves(data[0]["timesteps"][:length], returns, results)
+
+
+def steps_to_threshold(curves: Curves, threshold: float) -> int | None:
+    reached = np.flatnonzero(curves.mean >= threshold)
+    return int(curves.timesteps[reached[0]]) if reached.size else None
+
+
+def experiment_curves(out: Path, experiment: Experiment) -> dict[str, Curves]:
+    """The experiment's finished labels; the tau sweep also shows predator-prey's baselines and shipped tau."""
+    sources = [(experiment.name, label) for label in experiment.variants]
+    if experiment.name == "tau":
+        sources = [("predator_prey", label) for label in ("vdn", "nsr_vdn", "qmix", "nsr_qmix")] + sources
+    loaded = {label: load_curves(out, name, label) for name, label in sources}
+    return {label: curves for label, curves in loaded.items() if curves is not None}
+
+
+def _fmt_steps(steps: int | None) -> str:
+    return "not reached" if steps is None else f"{steps:,}"
+
+
+def experiment_table(experiment: Experiment, curves: dict[str, Curves]) -> list[str]:
+    floor = min(float(c.mean.min()) for c in curves.values())
+    best = max(float(c.final.mean()) for c in curves.values())
+    threshold = floor + 0.9 * (best - floor)
+    steps = {label: steps_to_threshold(c, threshold) for label, c in curves.items()}
+    lines = [
+        f"Floor {floor:.2f}, best final return {best:.2f}, so the 90% threshold is {threshold:.2f}.", "",
+        f"| run | seeds | return at {JUMP_START:.0%} of the budget | final return | steps to 90% "
+        "| baseline steps / these steps | steps/s |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]  # fmt: skip
+    for label, c in curves.items():
+        algo = c.results[0]["algo"]
+        baseline = BASELINE[algo]
+        ratio = ""
+        if baseline != algo and baseline in steps:
+            mine, theirs = steps[label], steps[baseline]
+            if mine is not None and theirs is not None:
+                ratio = f"{theirs / mine:.2f}"
+            elif mine is not None:
+                ratio = f"> {c.timesteps[-1] / mine:.2f} (baseline not reached)"
+            else:
+                ratio = "transfer not reached"
+        speed = np.median([r["steps_per_second"] for r in c.results])
+        early = c.mean[np.searchsorted(c.timesteps, JUMP_START * c.timesteps[-1])]
+        lines.append(f"| {label} | {len(c.results)} | {early:.2f} | {c.final.mean():.2f} +- {c.final.std():.2f} | "
+                     f"{_fmt_steps(steps[label])} | {ratio} | {speed:,.0f} |")  # fmt: skip
+    return lines
+
+
+def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if experiment.name == "tau":
+        panels = {name: [lab for lab in curves if lab == family[0] or lab.startswith(family[2])]
+                  for name, family in FAMILIES.items()}  # fmt: skip
+    else:
+        panels = {name: [lab for lab in family if lab in curves] for name, family in FAMILIES.items()}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+    for ax, (name, labels) in zip(axes, panels.items()):
+        for label in labels:
+            c = curves[label]
+            std = c.returns.std(axis=0)
+            name_in_legend = f"{label} (shipped tau)" if experiment.name == "tau" and label.startswith("nsr") and "tau" not in label else label
+            (line,) = ax.plot(c.timesteps, c.mean, "--" if label in BASELINE.values() else "-",
+                              label=f"{name_in_legend} ({len(c.results)} seeds)")  # fmt: skip
+            ax.fill_between(c.timesteps, c.mean - std, c.mean + std, color=line.get_color(), alpha=0.15)
+        ax.set_title(f"{experiment.env_id}: {name} family")
+        ax.set_xlabel("env steps (transfer phases included)")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("greedy team return per episode")
+    fig.suptitle(f"{experiment.figure} on our tasks: mean and one std over seeds", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def similarity_figures(out: Path) -> list[str]:
+    """Figures 5 and 6(b): D per cell and the greedy routed episode of each grid world's seed-0 NSR-QMIX."""
+    from zoo.similarity import main as similarity
+
+    lines = []
+    for experiment, env_id in (("grid_map1", "GridWorldMap1-v0"), ("grid_map2", "GridWorldMap2-v0")):
+        model = out / "runs" / experiment / "nsr_qmix" / "seed_0" / "model.zip"
+        if model.is_file():
+            similarity(["--env", env_id, "--trained-agent", str(model), "--out", str(out / "figures")])
+            lines.append(f"![D per cell, {env_id}](figures/similarity_{env_id}.png)")
+            lines.append(f"![trained NSR-QMIX episode, {env_id}](figures/trajectory_{env_id}.png)")
+    return lines
+
+
+def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
+    """Tables and figures of whatever runs have finished; returns the path of ``report.md``."""
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    lines = [f"# Suite `{suite}`", ""]
+    for experiment in experiments:
+        curves = experiment_curves(out, experiment)
+        if not curves:
+            continue
+        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png")
+        lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]
+        lines += experiment_table(experiment, curves)
+        lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
+    lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
+    invocations = out / "invocations.jsonl"
+    wall = [json.loads(line) for line in invocations.read_text().splitlines()] if invocations.is_file() else []
+    seconds = [json.loads(p.read_text())["seconds"] for p in out.glob("runs/*/*/seed_*/result.json")]
+    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min with {w['workers']} workers on {w['machine']}" for w in wall)
+    lines += ["", "## Time", "",
+              f"{len(seconds)} runs, {sum(seconds) / 3600:.2f} process-hours of training; the suite's invocations "
+              f"took {sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all ({sessions})."]  # fmt: skip
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--suite", choices=sorted(SUITES), default="paper")
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0, 1, ...)")
+    parser.add_argument("--budget", choices=("small", "full"), default="full")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=None, help="results folder (default benchmarks/<suite>_<budget>)")
+    parser.add_argument("--only", nargs="+", default=None, help="experiment names")
+    parser.add_argument("--report-only", action="store_true", help="tables and figures of the finished runs")
+    args = parser.parse_args(argv)
+
+    experiments = SUITES[args.suite]
+    if args.only:
+        unknown = set(args.only) - {e.name for e in experiments}
+        if unknown:
+            parser.error(f"unknown experiments {sorted(unknown)}; the suite has {[e.name for e in experiments]}")
+        experiments = tuple(e for e in experiments if e.name in args.only)
+    out = args.out or Path("benchmarks") / f"{args.suite}_{args.budget}"
+    out.mkdir(parents=True, exist_ok=True)
+    if not args.report_only:
+        start = time.perf_counter()
+        run_suite(plan(experiments, args.seeds, args.budget, out), args.workers)
+        invocation = {"wall_s": round(time.perf_counter() - start, 1), "workers": args.workers, "seeds": args.seeds,
+                      "experiments": [e.name for e in experiments], "date": time.strftime("%Y-%m-%d"),
+                      "machine": f"{os.cpu_count()} CPUs, {platform.machine()}"}  # fmt: skip
+        with open(out / "invocations.jsonl", "a") as f:
+            f.write(json.dumps(invocation) + "\n")
+    path = report(args.suite, SUITES[args.suite], out)
+    print(path.read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,62 @@
+"""Learners built from their shipped yaml entry, without the CLI: for commands that run many of them."""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from typing import Any
+
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecEnv
+
+from zoo.hyperparams import shipped_arguments
+from zoo.registry import ALGOS
+
+#: Seed offset of evaluation envs, as in ``zoo.train``: they never replay the training episodes.
+EVAL_SEED_OFFSET = 10_000
+
+
+@dataclass
+class ShippedRun:
+    """
+    :param model: the algorithm, built on its training envs
+    :param n_timesteps: the entry's budget
+    :param n_envs: the entry's number of training envs
+    :param make_env: ``(n_envs, seed, **env_kwargs) -> VecEnv`` with the entry's env kwargs and wrapper, for
+        evaluation envs that see what the model's envs see
+    """
+
+    model: BaseAlgorithm
+    n_timesteps: int
+    n_envs: int
+    make_env: Any
+
+    def make_eval_env(self, seed: int, **env_kwargs: Any) -> VecEnv:
+        """One env seeded away from the training envs."""
+        return self.make_env(1, seed + EVAL_SEED_OFFSET, **env_kwargs)
+
+
+def shipped_run(algo: str, env_id: str, seed: int, overrides: dict[str, Any] | None = None) -> ShippedRun:
+    """
+    ``env_id``'s entry of ``hyperparams/<algo>.yml``, as ``zoo.train`` would build it.
+
+    :param overrides: constructor arguments to replace; keys the algorithm does not take are left out, so one
+        set of overrides can serve several algorithms (``nsr_steps`` means nothing to VDN); ``n_timesteps``
+        replaces the budget
+    """
+    algo_class = ALGOS[algo].algo_class
+    settings, hyperparams = shipped_arguments(algo, algo_class, env_id)
+    overrides = dict(overrides or {})
+    n_timesteps = int(overrides.pop("n_timesteps", settings["n_timesteps"]))
+    accepted = inspect.signature(algo_class).parameters
+    hyperparams.update({key: value for key, value in overrides.items() if key in accepted})
+    wrapper, base_kwargs = settings.get("env_wrapper"), settings.get("env_kwargs") or {}
+
+    def make_env(n_envs: int, env_seed: int, **env_kwargs: Any) -> VecEnv:
+        return make_vec_env(env_id, n_envs=n_envs, seed=env_seed, wrapper_class=wrapper,
+                            env_kwargs={**base_kwargs, **env_kwargs})  # fmt: skip
+
+    n_envs = settings["n_envs"]
+    model = algo_class(settings["policy"], make_env(n_envs, seed), seed=seed, **hyperparams)
+    return ShippedRun(model, n_timesteps, n_envs, make_env)
