@@ -386,3 +386,26 @@ def test_bad_input(trained, bad_files, args, message):
     errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
     assert len(errors) == 1 and message in errors[0], result.stderr
     assert snapshot(log) == before  # no new folder, nothing overwritten
+
+
+def test_demo_prints_what_a_person_wants_to_know(tmp_path, capsys):
+    from zoo import demo
+
+    demo.main(["--budget", "11000", "--figures", str(tmp_path)])  # 10,000 NSR steps, then 1,000 learning
+    out = capsys.readouterr().out
+    assert "greedy team return:" in out
+    assert "training steps taken: 11,000 (the first 10,000 fit the NSR model)" in out
+    assert "routed steps (experts acting):" in out
+    assert (tmp_path / "similarity_GridWorldMap1-v0.png").is_file()
+
+
+def test_steps_to_solve_writes_and_resumes(tmp_path, capsys):
+    from zoo import steps_to_solve
+
+    argv = ["--algos", "vdn", "--seeds", "0", "--workers", "1", "--out", str(tmp_path / "s"), "-params", "n_timesteps:1500"]
+    steps_to_solve.main(argv)
+    rows = steps_to_solve.read_rows(tmp_path / "s.csv")
+    assert [(r["algo"], r["seed"], r["budget"]) for r in rows] == [("vdn", "0", "1500")]
+    assert int(rows[0]["steps"]) <= 1500 + 4 and (tmp_path / "s.png").is_file()
+    steps_to_solve.main(argv)
+    assert "0 runs to go (1 already in" in capsys.readouterr().out

@@ -257,9 +257,9 @@ def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Pat
         for label in labels:
             c = curves[label]
             std = c.returns.std(axis=0)
-            name_in_legend = f"{label} (shipped tau)" if experiment.name == "tau" and label.startswith("nsr") and "tau" not in label else label
-            (line,) = ax.plot(c.timesteps, c.mean, "--" if label in BASELINE.values() else "-",
-                              label=f"{name_in_legend} ({len(c.results)} seeds)")  # fmt: skip
+            shipped_tau = experiment.name == "tau" and label in ("nsr_vdn", "nsr_qmix")
+            legend = f"{label}{' (shipped tau)' if shipped_tau else ''} ({len(c.results)} seeds)"
+            (line,) = ax.plot(c.timesteps, c.mean, "--" if label in BASELINE.values() else "-", label=legend)
             ax.fill_between(c.timesteps, c.mean - std, c.mean + std, color=line.get_color(), alpha=0.15)
         ax.set_title(f"{experiment.env_id}: {name} family")
         ax.set_xlabel("env steps (transfer phases included)")
@@ -287,6 +287,28 @@ def similarity_figures(out: Path) -> list[str]:
     return lines
 
 
+def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
+    """Training steps per second of every algorithm on every task (median over its runs), where the suite's
+    process time went, and the wall time of its invocations."""
+    results = [json.loads(p.read_text()) for p in sorted(out.glob("runs/*/*/seed_*/result.json"))]
+    envs = list(dict.fromkeys(e.env_id for e in experiments))
+    lines = ["| algo | " + " | ".join(f"`{env}`" for env in envs) + " |", "|---|" + "---:|" * len(envs)]
+    for algo in ALL_ALGOS:
+        speeds = [[r["steps_per_second"] for r in results if r["algo"] == algo and r["env"] == env] for env in envs]
+        lines.append(f"| {algo} | " + " | ".join(f"{np.median(s):,.0f}" if s else "" for s in speeds) + " |")
+    lines += ["", "| experiment | finished runs | process-hours |", "|---|---:|---:|"]
+    for experiment in experiments:
+        seconds = [r["seconds"] for r in results if r["experiment"] == experiment.name]
+        lines.append(f"| {experiment.name} | {len(seconds)} | {sum(seconds) / 3600:.2f} |")
+    invocations = out / "invocations.jsonl"
+    wall = [json.loads(line) for line in invocations.read_text().splitlines()] if invocations.is_file() else []
+    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min with {w['workers']} workers on {w['machine']}" for w in wall)
+    total = sum(r["seconds"] for r in results) / 3600
+    lines += ["", f"{len(results)} runs, {total:.2f} process-hours of training; the invocations took "
+              f"{sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all ({sessions or 'none recorded'})."]  # fmt: skip
+    return lines
+
+
 def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
     """Tables and figures of whatever runs have finished; returns the path of ``report.md``."""
     (out / "figures").mkdir(parents=True, exist_ok=True)
@@ -300,13 +322,7 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
         lines += experiment_table(experiment, curves)
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
-    invocations = out / "invocations.jsonl"
-    wall = [json.loads(line) for line in invocations.read_text().splitlines()] if invocations.is_file() else []
-    seconds = [json.loads(p.read_text())["seconds"] for p in out.glob("runs/*/*/seed_*/result.json")]
-    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min with {w['workers']} workers on {w['machine']}" for w in wall)
-    lines += ["", "## Time", "",
-              f"{len(seconds)} runs, {sum(seconds) / 3600:.2f} process-hours of training; the suite's invocations "
-              f"took {sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all ({sessions})."]  # fmt: skip
+    lines += ["", "## Time", ""] + time_table(out, experiments)
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -43,13 +43,13 @@ def play(model, env, seed: int = 0) -> tuple[float, int, float, list[str]]:
     return total, len(routed), float(np.mean(routed)), frames
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", choices=["nsr_qmix", "nsr_vdn", "qmix", "vdn"], default="nsr_qmix")
     parser.add_argument("--budget", type=int, default=None, help="most env steps to train (default: the yaml's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--figures", type=Path, default=Path("logs/demo"), help="where the picture goes")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     th.set_num_threads(1)
 
     overrides = {"n_timesteps": args.budget} if args.budget else {}

@@ -82,7 +82,7 @@ def plot(rows: list[dict], algos: list[str], path: Path) -> None:
     plt.close(fig)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from zoo.train import StoreDict
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -92,7 +92,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="path without suffix (default benchmarks/steps_to_solve_<env>)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     out = args.out or Path("benchmarks") / f"steps_to_solve_{args.env}"
     csv_path, png_path = Path(f"{out}.csv"), Path(f"{out}.png")
