@@ -22,25 +22,31 @@ def test_final_return_and_steps_to_threshold():
     c = curves([[-10, -8, -4, -2, -2, -2], [-10, -6, -6, -4, -2, 0]], "vdn")
     np.testing.assert_allclose(c.mean, [-10, -7, -5, -3, -2, -1])
     np.testing.assert_allclose(c.final, [-2, -2])  # the last three evaluations of each seed
-    assert benchmark.steps_to_threshold(c, -5.0) == 3_000  # the first point of the seed mean at or above
-    assert benchmark.steps_to_threshold(c, 0.0) is None
+    assert benchmark.steps_to_threshold(c, -5.0) == [3_000, 4_000]  # each seed's first point at or above
+    assert benchmark.steps_to_threshold(c, -1.0) == [None, 6_000]
+    assert benchmark.format_steps([None, 6_000], 8_000) == ">= 7,000 (1/2)"  # the unreached seed counts 8,000
+    assert benchmark.format_ratio((7_000.0, True), (3_500.0, False)) == ">= 2.00"
+    assert benchmark.format_ratio((7_000.0, False), (3_500.0, True)) == "<= 2.00"
 
 
 def test_experiment_table_by_hand():
-    # Floor -10 (the lowest mean point), best final return 0 (nsr_vdn), so the threshold is -1.
+    # A random team's -10 is 0%, the best final return 0 (nsr_vdn) is 100%, so the threshold is -1.
     table = {
-        "vdn": curves([[-10, -8, -6, -4, -2, -1, -1, -1]], "vdn"),
-        "nsr_vdn": curves([[-5, -1, 0, 0, 0, 0, 0, 0]], "nsr_vdn"),
-        "dvft_vdn": curves([[-9, -9, -9, -9, -9, -9, -9, -9]], "dvft_vdn"),
+        "vdn": curves([[-10, -8, -6, -4, -2, -1, -1, -1], [-10, -8, -6, -4, -2, -2, -1, -1]], "vdn"),
+        "nsr_vdn": curves([[-5, -1, 0, 0, 0, 0, 0, 0], [-9, -9, -1, 0, 0, 0, 0, 0]], "nsr_vdn"),
+        "dvft_vdn": curves([[-9, -9, -9, -9, -9, -9, -9, -9], [-9, -9, -9, -9, -9, -9, -1, -9]], "dvft_vdn"),
     }
-    lines = benchmark.experiment_table(Experiment("x", "Figure 0", "GridWorldMap1-v0", 8_000, 1), table)
-    assert lines[0] == "Floor -10.00, best final return 0.00, so the 90% threshold is -1.00."
+    for c in table.values():
+        for result in c.results:
+            result["steps"] = 8_000
+    lines = benchmark.experiment_table(Experiment("x", "Figure 0", "GridWorldMap1-v0", 8_000, 1), table, floor=-10.0)
+    assert lines[0].startswith("A random team's mean return -10.00, the best final return 0.00, so the 90% threshold is -1.00.")
     rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in lines[4:]}
-    assert rows["vdn"][4] == "6,000"
-    assert rows["nsr_vdn"][4] == "2,000"
-    assert rows["nsr_vdn"][5] == "3.00"  # VDN's 6,000 steps over NSR-VDN's 2,000
-    assert rows["dvft_vdn"][4] == "not reached"
-    assert rows["dvft_vdn"][5] == "transfer not reached"
+    assert rows["vdn"][4] == "6,500 (2/2)"  # seeds at 6,000 and 7,000
+    assert rows["nsr_vdn"][4] == "2,500 (2/2)"  # 2,000 and 3,000
+    assert rows["nsr_vdn"][5] == "2.60"  # VDN's 6,500 steps over NSR-VDN's 2,500
+    assert rows["dvft_vdn"][4] == ">= 7,500 (1/2)"  # 7,000 and a seed that never got there (8,000)
+    assert rows["dvft_vdn"][5] == "<= 0.87"
     assert rows["nsr_vdn"][3] == "0.00 +- 0.00"
     assert rows["vdn"][2] == "-8.00"  # the jump start: the mean at 15% of the budget (1,200 -> the 2,000 point)
 

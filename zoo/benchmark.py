@@ -193,9 +193,29 @@ def load_curves(out: Path, experiment: str, label: str) -> Curves | None:
     return Curves(data[0]["timesteps"][:length], returns, results)
 
 
-def steps_to_threshold(curves: Curves, threshold: float) -> int | None:
-    reached = np.flatnonzero(curves.mean >= threshold)
-    return int(curves.timesteps[reached[0]]) if reached.size else None
+def steps_to_threshold(curves: Curves, threshold: float) -> list[int | None]:
+    """Per seed: the first evaluation step at which the return reaches ``threshold`` (None: never)."""
+    return [int(curves.timesteps[hits[0]]) if (hits := np.flatnonzero(seed >= threshold)).size else None
+            for seed in curves.returns]  # fmt: skip
+
+
+def random_team_return(env_id: str, n_episodes: int = 100) -> float:
+    """The mean return of uniformly random joint actions, episodes seeded 0, 1, ...: the tables' 0%."""
+    import gymnasium as gym
+
+    import sb3_nsr  # noqa: F401  registers the ids
+
+    env = gym.make(env_id)
+    env.action_space.seed(0)
+    returns = []
+    for seed in range(n_episodes):
+        env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            total, done = total + float(reward), terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
 
 
 def experiment_curves(out: Path, experiment: Experiment) -> dict[str, Curves]:
@@ -207,37 +227,49 @@ def experiment_curves(out: Path, experiment: Experiment) -> dict[str, Curves]:
     return {label: curves for label, curves in loaded.items() if curves is not None}
 
 
-def _fmt_steps(steps: int | None) -> str:
-    return "not reached" if steps is None else f"{steps:,}"
+def mean_steps(steps: list[int | None], budget: int) -> tuple[float, bool]:
+    """The mean over seeds, a seed that never reached counting as the budget; and whether one did not."""
+    return float(np.mean([budget if s is None else s for s in steps])), None in steps
 
 
-def experiment_table(experiment: Experiment, curves: dict[str, Curves]) -> list[str]:
-    floor = min(float(c.mean.min()) for c in curves.values())
+def format_steps(steps: list[int | None], budget: int) -> str:
+    mean, censored = mean_steps(steps, budget)
+    reached = sum(s is not None for s in steps)
+    return f"{'>= ' if censored else ''}{mean:,.0f} ({reached}/{len(steps)})"
+
+
+def format_ratio(baseline: tuple[float, bool], transfer: tuple[float, bool]) -> str:
+    """Baseline steps over transfer steps; a censored mean makes the ratio a bound (or unknown)."""
+    (theirs, theirs_censored), (mine, mine_censored) = baseline, transfer
+    bound = {(True, False): ">= ", (False, True): "<= ", (True, True): "~ "}.get((theirs_censored, mine_censored), "")
+    return f"{bound}{theirs / mine:.2f}"
+
+
+def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: float) -> list[str]:
+    """
+    :param floor: a random team's mean return, the 0% of the threshold (the best final return is 100%)
+    """
     best = max(float(c.final.mean()) for c in curves.values())
     threshold = floor + 0.9 * (best - floor)
     steps = {label: steps_to_threshold(c, threshold) for label, c in curves.items()}
+    budget = {label: int(c.results[0]["steps"]) for label, c in curves.items()}
     lines = [
-        f"Floor {floor:.2f}, best final return {best:.2f}, so the 90% threshold is {threshold:.2f}.", "",
+        f"A random team's mean return {floor:.2f}, the best final return {best:.2f}, so the 90% threshold is "
+        f"{threshold:.2f}. Steps to 90%: the mean over seeds of each seed's first evaluation at or above it (a "
+        "seed that never got there counts as the budget, marked >=), with the number of seeds that got there.", "",
         f"| run | seeds | return at {JUMP_START:.0%} of the budget | final return | steps to 90% "
         "| baseline steps / these steps | steps/s |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]  # fmt: skip
     for label, c in curves.items():
-        algo = c.results[0]["algo"]
-        baseline = BASELINE[algo]
+        baseline = BASELINE[c.results[0]["algo"]]
         ratio = ""
-        if baseline != algo and baseline in steps:
-            mine, theirs = steps[label], steps[baseline]
-            if mine is not None and theirs is not None:
-                ratio = f"{theirs / mine:.2f}"
-            elif mine is not None:
-                ratio = f"> {c.timesteps[-1] / mine:.2f} (baseline not reached)"
-            else:
-                ratio = "transfer not reached"
+        if baseline != label and baseline in steps:
+            ratio = format_ratio(mean_steps(steps[baseline], budget[baseline]), mean_steps(steps[label], budget[label]))
         speed = np.median([r["steps_per_second"] for r in c.results])
         early = c.mean[np.searchsorted(c.timesteps, JUMP_START * c.timesteps[-1])]
         lines.append(f"| {label} | {len(c.results)} | {early:.2f} | {c.final.mean():.2f} +- {c.final.std():.2f} | "
-                     f"{_fmt_steps(steps[label])} | {ratio} | {speed:,.0f} |")  # fmt: skip
+                     f"{format_steps(steps[label], budget[label])} | {ratio} | {speed:,.0f} |")  # fmt: skip
     return lines
 
 
@@ -319,7 +351,7 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
             continue
         figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png")
         lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]
-        lines += experiment_table(experiment, curves)
+        lines += experiment_table(experiment, curves, random_team_return(experiment.env_id))
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
     lines += ["", "## Time", ""] + time_table(out, experiments)
