@@ -84,4 +84,5 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
     assert benchmark.main(argv) == 0
     assert f"{n_runs} runs, {n_runs - 1} already finished, 1 to go" in capsys.readouterr().out
     assert results[0].is_file()
-    assert len((tmp_path / "invocations.jsonl").read_text().splitlines()) == 2
+    logs = [json.loads(p.read_text()) for p in sorted((tmp_path / "invocations").glob("*.json"))]
+    assert [log["finished_runs"] for log in logs] == [n_runs, 1]

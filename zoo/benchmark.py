@@ -9,11 +9,12 @@ DVFT's pre-training, as in the paper. Every ``budget / 20`` steps the greedy tea
 the transfer learners play under their router, as they act. SB3's ``EvalCallback`` writes the curve to
 ``DIR/runs/<experiment>/<label>/seed_<k>/evaluations.npz`` as it goes, and ``result.json`` marks a finished
 run. A rerun skips the finished runs, so a killed suite resumes where it stopped. At the end, or with
-``--report-only``, the command writes one figure per experiment and ``DIR/report.md``:
+``--report-only``, the command writes one figure per experiment and ``DIR/report.md``; each invocation
+records its wall time in ``DIR/invocations/`` as it goes. The report holds:
 
-* the steps at which the seed-mean curve first reaches 90% of the way from the experiment's lowest mean
-  evaluation return to its best final return (the paper's returns are negative on predator-prey, so "90% of the
-  best return" is measured from the floor);
+* steps to 90%: for each seed, the first evaluation whose return is 90% of the way from a random team's mean
+  return to the best final return of the experiment (measured from the random team because the returns are
+  negative on predator-prey and Pac-Man), averaged over seeds;
 * the final return: the mean of a run's last three evaluations, then the mean and std over seeds;
 * each baseline's steps divided by those of its transfer variants;
 * training steps per second, per run, and the suite's wall time.
@@ -146,18 +147,28 @@ def _init_worker() -> None:
     th.set_num_threads(1)
 
 
-def run_suite(jobs: list[Job], workers: int) -> None:
-    """Run the unfinished jobs, ``workers`` processes at a time, reporting each as it ends."""
+def run_suite(jobs: list[Job], workers: int, log: Path) -> None:
+    """
+    Run the unfinished jobs, ``workers`` processes at a time, reporting each as it ends.
+
+    :param log: JSON file of this invocation, rewritten after every run (a killed invocation keeps its time)
+    """
     from tqdm import tqdm
 
     todo = [job for job in jobs if not (Path(job.run_dir) / "result.json").is_file()]
     print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already finished, {len(todo)} to go", flush=True)
     if not todo:
         return
+    invocation = {"date": time.strftime("%Y-%m-%d %H:%M"), "workers": workers, "finished_runs": 0, "wall_s": 0.0,
+                  "machine": f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.python_version()}"}  # fmt: skip
+    log.parent.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
     context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
     with context.Pool(workers, initializer=_init_worker) as pool, tqdm(total=len(todo), unit="run") as bar:
         for result in pool.imap_unordered(run_job, todo):
             bar.update()
+            invocation.update(finished_runs=bar.n, wall_s=round(time.perf_counter() - start, 1))
+            log.write_text(json.dumps(invocation) + "\n")
             bar.write(f"  {result['experiment']} {result['label']} seed {result['seed']}: last evaluation "
                       f"{result['last_return']:.1f}, {result['steps']:,} steps in {result['seconds']:.0f} s")  # fmt: skip
 
@@ -332,9 +343,9 @@ def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
     for experiment in experiments:
         seconds = [r["seconds"] for r in results if r["experiment"] == experiment.name]
         lines.append(f"| {experiment.name} | {len(seconds)} | {sum(seconds) / 3600:.2f} |")
-    invocations = out / "invocations.jsonl"
-    wall = [json.loads(line) for line in invocations.read_text().splitlines()] if invocations.is_file() else []
-    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min with {w['workers']} workers on {w['machine']}" for w in wall)
+    wall = [json.loads(p.read_text()) for p in sorted(out.glob("invocations/*.json"))]
+    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min, {w['finished_runs']} runs, {w['workers']} workers on "
+                         f"{w['machine']} ({w['date']})" for w in wall)  # fmt: skip
     total = sum(r["seconds"] for r in results) / 3600
     lines += ["", f"{len(results)} runs, {total:.2f} process-hours of training; the invocations took "
               f"{sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all ({sessions or 'none recorded'})."]  # fmt: skip
@@ -380,13 +391,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("benchmarks") / f"{args.suite}_{args.budget}"
     out.mkdir(parents=True, exist_ok=True)
     if not args.report_only:
-        start = time.perf_counter()
-        run_suite(plan(experiments, args.seeds, args.budget, out), args.workers)
-        invocation = {"wall_s": round(time.perf_counter() - start, 1), "workers": args.workers, "seeds": args.seeds,
-                      "experiments": [e.name for e in experiments], "date": time.strftime("%Y-%m-%d"),
-                      "machine": f"{os.cpu_count()} CPUs, {platform.machine()}"}  # fmt: skip
-        with open(out / "invocations.jsonl", "a") as f:
-            f.write(json.dumps(invocation) + "\n")
+        log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
+        run_suite(plan(experiments, args.seeds, args.budget, out), args.workers, log)
     path = report(args.suite, SUITES[args.suite], out)
     print(path.read_text())
     return 0
