@@ -51,6 +51,18 @@ def test_experiment_table_by_hand():
     assert rows["vdn"][2] == "-8.00"  # the jump start: the mean at 15% of the budget (1,200 -> the 2,000 point)
 
 
+def test_plan_seed_by_seed_with_filters_and_overrides(tmp_path):
+    experiments = benchmark.SUITES["paper"][:1]
+    jobs = benchmark.plan(experiments, 2, "full", tmp_path, params={"nsr_bootstrap": "executed"}, algos=["nsr_vdn", "qmix"])
+    assert [(job.label, job.seed) for job in jobs] == [("nsr_vdn", 0), ("qmix", 0), ("nsr_vdn", 1), ("qmix", 1)]
+    assert jobs[0].overrides == {"nsr_bootstrap": "executed", "n_timesteps": experiments[0].n_timesteps}
+    assert jobs[0].run_dir == str(tmp_path / "runs" / experiments[0].name / "nsr_vdn" / "seed_0")
+    tau = next(e for e in benchmark.SUITES["paper"] if e.name == "tau")
+    small = benchmark.plan((tau,), 1, "small", tmp_path)
+    assert {job.overrides["nsr_tau"] for job in small} == set(benchmark.PAPER_TAUS)
+    assert all(job.overrides["n_timesteps"] == benchmark.SMALL_BUDGET["n_timesteps"] for job in small)
+
+
 def test_unknown_experiment_is_refused(tmp_path):
     with pytest.raises(SystemExit):
         benchmark.main(["--only", "grid_map3", "--out", str(tmp_path)])

@@ -16,7 +16,7 @@ import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.transfer import NSRCollector, NSRModel, n_step_returns, nsr_distance
-from sb3_nsr.transfer.buffers import ExpertQReplayBufferSamples
+from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
 from wrappers import EXECUTED_ACTION_KEY, NSRRouter
 
 SMALL = dict(learning_starts=50, buffer_size=2_000, batch_size=16, train_freq=4, target_update_interval=100)
@@ -310,6 +310,29 @@ def test_router_evaluates_the_start_views_and_reports_episode_ends():
     assert "start_local_obs" not in router.step(TEAM_ACTION)[4]
 
 
+def test_router_reports_its_decision_at_the_next_state():
+    # Agent 0's NSR value alternates 1.5, 3.0, 1.5, ... per call: D = 0.5, 2.0, 0.5, ... With tau 1 and the
+    # per-agent rule agent 0 is routed every other step; agent 1 (D = 2) never.
+    values = iter([1.5, 3.0] * 10)
+
+    def nsr_agent_0(views):
+        return np.full((len(views), 1), next(values))
+
+    router = make_router(nsr_networks=[nsr_agent_0, stub_nsr()[1]], tau=1.0, rule="per_agent", mode="route")
+    router.reset(seed=0)
+    previous = None
+    for step in range(6):
+        info = router.step(TEAM_ACTION)[4]
+        assert info["routed"].tolist() == [step % 2 == 0, False]
+        if previous is not None:  # what the last step announced is what this step did
+            np.testing.assert_array_equal(previous["next_routed"], info["routed"])
+        np.testing.assert_array_equal(info["next_routed"], [step % 2 == 1, False])
+        np.testing.assert_array_equal(info["next_expert_action"], GREEDY)
+        previous = info
+    router.set_mode("team")
+    assert "next_routed" not in router.step(TEAM_ACTION)[4]
+
+
 def test_router_set_nsr_networks_and_configure_switch_routing():
     router = make_router(nsr_networks=stub_nsr(), tau=1.0, mode="route")
     router.reset(seed=0)
@@ -426,6 +449,24 @@ def test_nsr_vdn_buffer_stores_the_executed_action(nsr_tau, routed):
         assert (stored == GREEDY).all()
     else:
         assert len({tuple(a) for a in stored}) > 1
+
+
+def test_nsr_bootstrap_executed_values_the_next_state_by_the_routed_action():
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="executed",
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))
+    model.learn(300)
+    buffer = model.replay_buffer
+    assert isinstance(buffer, RoutedDictReplayBuffer)
+    # Every state is routed (tau is huge): each stored transition says so, with the experts' greedy actions.
+    assert buffer.next_routed[: buffer.size(), 0].all()
+    assert (buffer.next_expert_actions[: buffer.size(), 0] == GREEDY).all()
+    batch = buffer.sample(32)
+    expected = model.td_target(batch.rewards, batch.next_observations, batch.dones, th.ones(32, 2),
+                               th.as_tensor(np.tile(GREEDY, (32, 1))))  # fmt: skip
+    team_value = model.team_value(batch.observations, batch.actions)
+    assert th.allclose(model.compute_loss(batch), th.nn.functional.mse_loss(team_value, expected))
+    greedy = model.td_target(batch.rewards, batch.next_observations, batch.dones)
+    assert not th.allclose(expected, greedy)  # the untrained team's greedy actions are not the experts'
 
 
 def test_nsr_phase_feeds_the_collector_and_stores_nothing():
@@ -640,6 +681,10 @@ def test_invalid_arguments():
         NSRQMIX("MlpPolicy", env, routing_rule="majority")
     with pytest.raises(ValueError, match="n_step"):
         NSRVDN("MlpPolicy", env, n_step=0)
+    with pytest.raises(ValueError, match="nsr_bootstrap must be one of"):
+        NSRVDN("MlpPolicy", env, nsr_bootstrap="expected")
+    with pytest.raises(ValueError, match="needs a RoutedDictReplayBuffer, got ExpertQDictReplayBuffer"):
+        NSRQMIX("MlpPolicy", env, nsr_bootstrap="executed", replay_buffer_class=ExpertQDictReplayBuffer)
     for alpha in (-0.1, 1.5):
         with pytest.raises(ValueError, match="alpha"):
             DVFTVDN("MlpPolicy", env, alpha=alpha)

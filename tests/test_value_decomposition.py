@@ -102,6 +102,25 @@ def test_td_target_against_a_hand_computed_batch(double_q):
     assert th.allclose(model.td_target(rewards, next_obs, dones), expected)
 
 
+def test_td_target_with_imposed_next_actions():
+    model = VDN("MlpPolicy", make_vec_env(lambda: JointEnv(predator_prey_v0.parallel_env(num_adversaries=2))),
+                gamma=0.5, double_q=True, **SMALL)
+    online = [[[1.0, 5.0, 0.0, 0, 0], [2.0, 0.0, 3.0, 0, 0]], [[0.0, 0.0, 9.0, 0, 0], [4.0, 1.0, 0.0, 0, 0]]]
+    target = [[[10.0, 20.0, 30.0, 0, 0], [1.0, 2.0, 3.0, 0, 0]], [[5.0, 6.0, 7.0, 0, 0], [8.0, 9.0, 1.0, 0, 0]]]
+    model.q_net.agents.forward = TableQ(online).forward
+    model.q_net_target.agents.forward = TableQ(target).forward
+    next_obs = {"obs": th.tensor([0.0, 1.0]).reshape(2, 1, 1).expand(2, 2, 1), "state": th.zeros(2, 20)}
+    rewards, dones = th.tensor([[1.0], [-1.0]]), th.tensor([[0.0], [0.0]])
+    # Row 0: agent 0 is imposed action 0 (target value 10), agent 1 keeps its greedy 2 (3).
+    # Row 1: both imposed, actions 1 and 1 (6 + 9); the greedy ones would be 2 and 0 (7 + 8).
+    imposed = th.tensor([[1.0, 0.0], [1.0, 1.0]])
+    imposed_actions = th.tensor([[0, 1], [1, 1]])
+    expected = th.tensor([[1.0 + 0.5 * (10.0 + 3.0)], [-1.0 + 0.5 * (6.0 + 9.0)]])
+    assert th.allclose(model.td_target(rewards, next_obs, dones, imposed, imposed_actions), expected)
+    nothing_imposed = model.td_target(rewards, next_obs, dones, th.zeros(2, 2), imposed_actions)
+    assert th.allclose(nothing_imposed, model.td_target(rewards, next_obs, dones))
+
+
 def test_truncation_is_bootstrapped_termination_is_not():
     # Robot 1 alone, one step west of its goal, with a one-step limit: "East" terminates, "Stop" truncates.
     env = DummyVecEnv([lambda: grid_team(robots=("robot_1",), max_steps=1)])

@@ -42,7 +42,10 @@ class NSRRouter(gym.Wrapper):
       ``"expert_q_executed"``: ``q_i(s_i, executed a_i)``;
     * ``"start_local_obs"``: the local views the step started from, when ``report_start_views`` is set (the
       NSR phase fits on them);
-    * at the end of an episode, ``"final_expert_values"``: ``max_a q_i`` at the last state.
+    * at the end of an episode, ``"final_expert_values"``: ``max_a q_i`` at the last state;
+    * in ``"route"`` mode, what the router will do at the state the step reached: ``"next_routed"`` (per agent)
+      and ``"next_expert_action"`` (each expert's greedy action there), so that a learner can value the next
+      state by the action that will be executed there (``NSRVDN(nsr_bootstrap="executed")``).
 
     :param env: the team env
     :param experts: one network per agent (a batch of local views -> q-values); ``None`` loads the shipped
@@ -80,6 +83,8 @@ class NSRRouter(gym.Wrapper):
         self.reset_options: dict[str, Any] = {}
         self._rng = np.random.default_rng()
         self._local_obs: np.ndarray | None = None
+        # The expert q-values and routing decision at the current state, worked out at the end of the last step.
+        self._current: tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None] | None = None
 
     def set_mode(self, mode: str, expert_probability: float | None = None) -> None:
         """Switch between ``"route"``, ``"experts"`` and ``"team"`` (algorithms call it through ``env_method``)."""
@@ -92,11 +97,13 @@ class NSRRouter(gym.Wrapper):
                 raise ValueError(f"expert_probability must be in [0, 1], got {expert_probability}")
             self.expert_probability = expert_probability
         self.mode = mode
+        self._current = None
 
     def set_nsr_networks(self, nsr_networks: Sequence[AgentNetwork] | None) -> None:
         if nsr_networks is not None and len(nsr_networks) != self.n_agents:
             raise ValueError(f"{len(nsr_networks)} NSR networks for a team of {self.n_agents} agents")
         self.nsr_networks = None if nsr_networks is None else list(nsr_networks)
+        self._current = None
 
     def configure(
         self,
@@ -115,6 +122,7 @@ class NSRRouter(gym.Wrapper):
         self.rule = self.rule if rule is None else rule
         self.report_start_views = self.report_start_views if report_start_views is None else report_start_views
         self.reset_options = self.reset_options if reset_options is None else dict(reset_options)
+        self._current = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
@@ -122,26 +130,36 @@ class NSRRouter(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options={**self.reset_options, **(options or {})})
         self._local_obs = info["local_obs"]
         self._agents_done = np.zeros(self.n_agents, dtype=bool)
+        self._current = None
         return obs, info
 
     def expert_q_values(self, local_obs: np.ndarray) -> np.ndarray:
         """Every agent's expert q-values on its view: (n_agents, n_actions)."""
         return np.stack([expert(local_obs[i][None])[0] for i, expert in enumerate(self.experts)])
 
+    def routing(self, local_obs: np.ndarray, agents_done: np.ndarray, q_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``"route"`` mode's decision at one state: ``D`` per agent and which agents follow their experts."""
+        nsr = np.array([net(local_obs[i][None])[0, 0] for i, net in enumerate(self.nsr_networks)])
+        # Agents whose own episode is over take no part: their view is empty, their action ignored.
+        distance = np.where(agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
+        similar = (distance <= self.tau) | agents_done
+        routed = (similar.all() if self.rule == "joint" else similar) & ~agents_done
+        return distance, routed
+
+    def _decide(self, local_obs: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+        q_values = self.expert_q_values(local_obs)
+        return q_values, self.routing(local_obs, self._agents_done, q_values) if self.mode == "route" else None
+
     def step(self, action):
         if self._local_obs is None:
             raise gym.error.ResetNeeded("NSRRouter.step() before reset()")
         team_action = np.asarray(action, dtype=np.int64).reshape(self.n_agents)
         start_views = self._local_obs
-        q_values = self.expert_q_values(start_views)
+        q_values, decision = self._current if self._current is not None else self._decide(start_views)
         greedy = q_values.argmax(axis=1)
         extra: dict[str, Any] = {}
         if self.mode == "route":
-            nsr = np.array([net(start_views[i][None])[0, 0] for i, net in enumerate(self.nsr_networks)])
-            # Agents whose own episode is over take no part: their view is empty, their action ignored.
-            distance = np.where(self._agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
-            similar = (distance <= self.tau) | self._agents_done
-            routed = (similar.all() if self.rule == "joint" else similar) & ~self._agents_done
+            distance, routed = decision
             extra["nsr_distance"] = distance
         elif self.mode == "experts":
             routed = self._rng.random(self.n_agents) < self.expert_probability
@@ -152,7 +170,10 @@ class NSRRouter(gym.Wrapper):
 
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self._local_obs = info["local_obs"]
-        self._agents_done = info.get("agents_done", self._agents_done)
+        # Agents that finished their task (a robot on its goal). Not the time limit's: at a truncation the
+        # decision at the last state is what a learner bootstraps with, as if the episode went on.
+        self._agents_done = info.get("agents_terminated", self._agents_done)
+        self._current = self._decide(self._local_obs)
         info[EXECUTED_ACTION_KEY] = executed
         info["routed"] = routed
         info["expert_values"] = q_values.max(axis=1)
@@ -160,8 +181,12 @@ class NSRRouter(gym.Wrapper):
         info.update(extra)
         if self.report_start_views:
             info["start_local_obs"] = start_views
+        next_q_values, next_decision = self._current
+        if next_decision is not None:
+            info["next_routed"] = next_decision[1]
+            info["next_expert_action"] = next_q_values.argmax(axis=1)
         if terminated or truncated:
-            info["final_expert_values"] = self.expert_q_values(self._local_obs).max(axis=1)
+            info["final_expert_values"] = next_q_values.max(axis=1)
         return obs, reward, terminated, truncated, info
 
 

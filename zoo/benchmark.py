@@ -1,7 +1,7 @@
 """The paper's experiments on our tasks, in one command: learning curves, tables and figures.
 
     python -m zoo.benchmark --suite paper [--seeds 5] [--budget small|full] [--workers 2] [--out DIR]
-                            [--only grid_map1 ...] [--report-only]
+                            [--only grid_map1 ...] [--algos nsr_vdn ...] [-params k:v ...] [--report-only]
 
 Each experiment trains every algorithm on one task, each seed in its own process (``--workers`` at a time),
 from the algorithm's shipped entry of ``hyperparams/<algo>.yml``. The total steps include the NSR phase and
@@ -18,6 +18,9 @@ records its wall time in ``DIR/invocations/`` as it goes. The report holds:
 * the final return: the mean of a run's last three evaluations, then the mean and std over seeds;
 * each baseline's steps divided by those of its transfer variants;
 * training steps per second, per run, and the suite's wall time.
+
+``-params`` overrides hyperparameters of every run that takes them (``nsr_bootstrap:executed`` reaches the
+NSR learners only); give such a variant its own ``--out``.
 
 ``--budget small`` runs the same pipeline with tiny budgets, to check it end to end; its numbers mean nothing.
 """
@@ -127,15 +130,25 @@ def run_job(job: Job) -> dict[str, Any]:
     return result
 
 
-def plan(experiments: tuple[Experiment, ...], seeds: int, budget: str, out: Path) -> list[Job]:
-    """Every run of the suite, finished or not."""
+def plan(
+    experiments: tuple[Experiment, ...],
+    seeds: int,
+    budget: str,
+    out: Path,
+    params: dict[str, Any] | None = None,
+    algos: list[str] | None = None,
+) -> list[Job]:
+    """Every run of the suite, finished or not; ``params`` override every run's hyperparameters, ``algos`` keeps
+    the runs of those algorithms only."""
     jobs = []
     for experiment in experiments:
         n_episodes = min(experiment.n_eval_episodes, 2) if budget == "small" else experiment.n_eval_episodes
         for seed in range(seeds):  # seed by seed, so that a suite stopped early has every label's first seeds
             for label, (algo, variant) in experiment.variants.items():
+                if algos and algo not in algos:
+                    continue
                 budget_overrides = SMALL_BUDGET if budget == "small" else {"n_timesteps": experiment.n_timesteps}
-                overrides = {**variant, **budget_overrides}
+                overrides = {**(params or {}), **variant, **budget_overrides}
                 run_dir = out / "runs" / experiment.name / label / f"seed_{seed}"
                 jobs.append(Job(experiment.name, label, algo, experiment.env_id, seed, overrides, n_episodes, str(run_dir)))
     return jobs
@@ -372,6 +385,8 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from zoo.train import StoreDict
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--suite", choices=sorted(SUITES), default="paper")
     parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0, 1, ...)")
@@ -379,6 +394,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="results folder (default benchmarks/<suite>_<budget>)")
     parser.add_argument("--only", nargs="+", default=None, help="experiment names")
+    parser.add_argument("--algos", nargs="+", choices=ALL_ALGOS, default=None, help="run only these algorithms")
+    parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
     parser.add_argument("--report-only", action="store_true", help="tables and figures of the finished runs")
     args = parser.parse_args(argv)
 
@@ -392,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if not args.report_only:
         log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
-        run_suite(plan(experiments, args.seeds, args.budget, out), args.workers, log)
+        run_suite(plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos), args.workers, log)
     path = report(args.suite, SUITES[args.suite], out)
     print(path.read_text())
     return 0

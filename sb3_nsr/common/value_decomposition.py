@@ -176,19 +176,31 @@ class ValueDecomposition(OffPolicyAlgorithm):
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
 
     @th.no_grad()
-    def td_target(self, rewards: th.Tensor, next_observations: dict[str, th.Tensor], dones: th.Tensor) -> th.Tensor:
+    def td_target(
+        self,
+        rewards: th.Tensor,
+        next_observations: dict[str, th.Tensor],
+        dones: th.Tensor,
+        imposed: th.Tensor | None = None,
+        imposed_actions: th.Tensor | None = None,
+    ) -> th.Tensor:
         """
-        The one-step target ``r + gamma * (1 - done) * Q_tot^-(s', argmax_a Q(o', a))`` for a batch.
+        The one-step target ``r + gamma * (1 - done) * Q_tot^-(s', a')`` for a batch, with the greedy
+        ``a'_i = argmax_a Q_i(o'_i, a)`` (of the online network with ``double_q``).
 
         ``dones`` must be true terminations only: SB3's replay buffer already clears it on time-limit
         truncations (``handle_timeout_termination``), so a truncated episode is bootstrapped.
 
+        :param imposed: (batch, n_agents), 1 where the agent's next action is not its own greedy one but
+            ``imposed_actions`` (batch, n_agents): the action a wrapper will execute there (NSR-VFT's router)
         :return: tensor of shape (batch, 1)
         """
         next_agent_values = self.q_net_target(next_observations["obs"])
         greedy_net_values = self.q_net(next_observations["obs"]) if self.double_q else next_agent_values
-        next_actions = greedy_net_values.argmax(dim=2, keepdim=True)
-        next_chosen = next_agent_values.gather(2, next_actions).squeeze(2)
+        next_actions = greedy_net_values.argmax(dim=2)
+        if imposed is not None:
+            next_actions = th.where(imposed.bool(), imposed_actions.long(), next_actions)
+        next_chosen = next_agent_values.gather(2, next_actions.unsqueeze(2)).squeeze(2)
         next_team_value = self.q_net_target.mix(next_chosen, next_observations["state"])
         return rewards + (1 - dones) * self.gamma * next_team_value
 

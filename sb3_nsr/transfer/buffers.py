@@ -1,4 +1,5 @@
-"""A replay buffer that also keeps the experts' q-values of the executed actions (DVFT's distillation targets)."""
+"""Replay buffers that also keep what the router reported: the experts' q-values of the executed actions (DVFT's
+distillation targets), or what the router will execute at the next state (NSR-VFT's executed-action target)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 #: ``info`` key of ``q_i(s_i, executed a_i)`` per agent, reported by :class:`wrappers.NSRRouter`.
 EXPERT_Q_KEY = "expert_q_executed"
+#: ``info`` keys of the router's decision at the next state: per agent, routed or not, and the expert's action.
+NEXT_ROUTED_KEY, NEXT_EXPERT_ACTION_KEY = "next_routed", "next_expert_action"
 
 
 class ExpertQReplayBufferSamples(NamedTuple):
@@ -23,7 +26,31 @@ class ExpertQReplayBufferSamples(NamedTuple):
     expert_q_values: th.Tensor  # (batch, n_agents), NaN where no expert acted
 
 
-class ExpertQDictReplayBuffer(DictReplayBuffer):
+class IndexedDictReplayBuffer(DictReplayBuffer):
+    """SB3's ``DictReplayBuffer`` whose samples can be drawn at given indices, so that subclasses can read their
+    own per-transition arrays at the same draw."""
+
+    def draw_indices(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        upper_bound = self.buffer_size if self.full else self.pos
+        return np.random.randint(0, upper_bound, size=batch_size), np.random.randint(0, self.n_envs, size=batch_size)
+
+    def samples_at(self, batch_indices: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> DictReplayBufferSamples:
+        def observations(storage: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
+            raw = {key: value[batch_indices, env_indices] for key, value in storage.items()}
+            return {key: self.to_torch(value) for key, value in self._normalize_obs(raw, env).items()}
+
+        # SB3's convention: a time-limit truncation is not a termination (the target bootstraps through it).
+        dones = self.dones[batch_indices, env_indices] * (1 - self.timeouts[batch_indices, env_indices])
+        return DictReplayBufferSamples(
+            observations=observations(self.observations),
+            actions=self.to_torch(self.actions[batch_indices, env_indices].reshape(len(batch_indices), -1)),
+            next_observations=observations(self.next_observations),
+            dones=self.to_torch(dones.reshape(-1, 1)),
+            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_indices, env_indices].reshape(-1, 1), env)),
+        )
+
+
+class ExpertQDictReplayBuffer(IndexedDictReplayBuffer):
     """
     SB3's ``DictReplayBuffer`` plus, per transition, the experts' q-values of the executed joint action
     (``info["expert_q_executed"]``; NaN when the info has none).
@@ -39,27 +66,47 @@ class ExpertQDictReplayBuffer(DictReplayBuffer):
         super().add(obs, next_obs, action, reward, done, infos)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> ExpertQReplayBufferSamples:  # type: ignore[override]
-        upper_bound = self.buffer_size if self.full else self.pos
-        batch_indices = np.random.randint(0, upper_bound, size=batch_size)
-        env_indices = np.random.randint(0, self.n_envs, size=batch_size)
         # One draw of (transition, env) pairs serves both SB3's fields and the expert q-values.
-        samples: DictReplayBufferSamples = self._samples_at(batch_indices, env_indices, env)
+        batch_indices, env_indices = self.draw_indices(batch_size)
+        samples: DictReplayBufferSamples = self.samples_at(batch_indices, env_indices, env)
         expert_q = self.to_torch(self.expert_q_values[batch_indices, env_indices])
         return ExpertQReplayBufferSamples(
             samples.observations, samples.actions, samples.next_observations, samples.dones, samples.rewards, expert_q
         )
 
-    def _samples_at(self, batch_indices: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> DictReplayBufferSamples:
-        def observations(storage: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
-            raw = {key: value[batch_indices, env_indices] for key, value in storage.items()}
-            return {key: self.to_torch(value) for key, value in self._normalize_obs(raw, env).items()}
 
-        # SB3's convention: a time-limit truncation is not a termination (the target bootstraps through it).
-        dones = self.dones[batch_indices, env_indices] * (1 - self.timeouts[batch_indices, env_indices])
-        return DictReplayBufferSamples(
-            observations=observations(self.observations),
-            actions=self.to_torch(self.actions[batch_indices, env_indices].reshape(len(batch_indices), -1)),
-            next_observations=observations(self.next_observations),
-            dones=self.to_torch(dones.reshape(-1, 1)),
-            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_indices, env_indices].reshape(-1, 1), env)),
+class RoutedReplayBufferSamples(NamedTuple):
+    observations: dict[str, th.Tensor]
+    actions: th.Tensor
+    next_observations: dict[str, th.Tensor]
+    dones: th.Tensor
+    rewards: th.Tensor
+    next_routed: th.Tensor  # (batch, n_agents), 1.0 where the router will hand the agent to its expert
+    next_expert_actions: th.Tensor  # (batch, n_agents), the experts' greedy actions at the next state
+
+
+class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
+    """
+    SB3's ``DictReplayBuffer`` plus, per transition, the router's decision at the next state
+    (``info["next_routed"]``, ``info["next_expert_action"]``; not routed when the info has none).
+    """
+
+    def __init__(self, buffer_size: int, observation_space, action_space, *args: Any, **kwargs: Any) -> None:
+        super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
+        self.next_routed = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=bool)
+        self.next_expert_actions = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=np.int64)
+
+    def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
+        for env_index, info in enumerate(infos):
+            self.next_routed[self.pos, env_index] = info.get(NEXT_ROUTED_KEY, False)
+            self.next_expert_actions[self.pos, env_index] = info.get(NEXT_EXPERT_ACTION_KEY, 0)
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> RoutedReplayBufferSamples:  # type: ignore[override]
+        batch_indices, env_indices = self.draw_indices(batch_size)
+        samples: DictReplayBufferSamples = self.samples_at(batch_indices, env_indices, env)
+        routed = self.to_torch(self.next_routed[batch_indices, env_indices].astype(np.float32))
+        actions = self.to_torch(self.next_expert_actions[batch_indices, env_indices])
+        return RoutedReplayBufferSamples(
+            samples.observations, samples.actions, samples.next_observations, samples.dones, samples.rewards, routed, actions
         )

@@ -11,13 +11,18 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_nsr.common.policies import TeamQPolicy
+from sb3_nsr.common.value_decomposition import LOSSES
 from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
+from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
 from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
 from wrappers.nsr_router import RULES
+
+#: How the TD target values the next state (``nsr_bootstrap``).
+BOOTSTRAPS = ("greedy", "executed")
 
 
 class NSRValueTransfer(RoutedTeam):
@@ -52,6 +57,10 @@ class NSRValueTransfer(RoutedTeam):
         ``batch_size`` (256), ``learning_rate`` (1e-3); they use the team policy's features extractor
     :param nsr_reset_options: ``options`` of every reset during the NSR phase, so that its episodes cover the
         states the experts alone would not reach; the grid worlds' yaml uses ``{random_starts: true}``
+    :param nsr_bootstrap: how the TD target values the next state: ``"greedy"`` (the paper's: plain VDN/QMIX
+        learning, with the team's own greedy action everywhere) or ``"executed"`` (an extension: where the router
+        will hand an agent to its expert, that expert's action, so the team learns the value of the policy that
+        is executed; needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default then)
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": "experts", "learn": "route"}
@@ -87,6 +96,7 @@ class NSRValueTransfer(RoutedTeam):
         routing_rule: str = "joint",
         nsr_kwargs: dict[str, Any] | None = None,
         nsr_reset_options: dict[str, Any] | None = None,
+        nsr_bootstrap: str = "greedy",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -101,6 +111,13 @@ class NSRValueTransfer(RoutedTeam):
             raise ValueError(f"routing_rule must be one of {RULES}, got {routing_rule!r}")
         if n_step < 1:
             raise ValueError(f"n_step must be at least 1, got {n_step}")
+        if nsr_bootstrap not in BOOTSTRAPS:
+            raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
+        if nsr_bootstrap == "executed":
+            replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
+            if not issubclass(replay_buffer_class, RoutedDictReplayBuffer):
+                raise ValueError(f"nsr_bootstrap='executed' needs a RoutedDictReplayBuffer, got {replay_buffer_class.__name__}")
+        self.nsr_bootstrap = nsr_bootstrap
         self.nsr_tau = nsr_tau
         self.n_step = n_step
         self.delta = delta
@@ -195,6 +212,13 @@ class NSRValueTransfer(RoutedTeam):
         self.logger.record("nsr/fit_samples", len(views))
         self.nsr_fitted = True
         self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
+
+    def compute_loss(self, replay_data: Any) -> th.Tensor:
+        if self.nsr_bootstrap == "greedy":
+            return super().compute_loss(replay_data)
+        target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones,
+                                imposed=replay_data.next_routed, imposed_actions=replay_data.next_expert_actions)  # fmt: skip
+        return LOSSES[self.loss](self.team_value(replay_data.observations, replay_data.actions), target)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         # The NSR phase stores nothing: learning starts once the buffer holds learning_starts transitions.
