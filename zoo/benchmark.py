@@ -297,7 +297,12 @@ def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: f
     return lines
 
 
-def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Path) -> Path:
+def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Path, linear_range: float) -> Path:
+    """
+    One panel per family, mean and one std over seeds. The return axis is linear within ``+-linear_range``
+    (a random team's and the best final return) and logarithmic beyond, so that a collapse to a large negative
+    return (a routed deadlock on the grid world) does not squash every other curve flat.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -317,6 +322,7 @@ def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Pat
             legend = f"{label}{' (shipped tau)' if shipped_tau else ''} ({len(c.results)} seeds)"
             (line,) = ax.plot(c.timesteps, c.mean, "--" if label in BASELINE.values() else "-", label=legend)
             ax.fill_between(c.timesteps, c.mean - std, c.mean + std, color=line.get_color(), alpha=0.15)
+        ax.set_yscale("symlog", linthresh=1.25 * linear_range, linscale=3)
         ax.set_title(f"{experiment.env_id}: {name} family")
         ax.set_xlabel("env steps (transfer phases included)")
         ax.legend(fontsize=7)
@@ -373,9 +379,11 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
         curves = experiment_curves(out, experiment)
         if not curves:
             continue
-        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png")
+        floor = random_team_return(experiment.env_id)
+        linear_range = max(abs(floor), *(abs(float(c.final.mean())) for c in curves.values() if c.final.mean() > floor), 1.0)
+        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range)
         lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]
-        lines += experiment_table(experiment, curves, random_team_return(experiment.env_id))
+        lines += experiment_table(experiment, curves, floor)
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
     lines += ["", "## Time", ""] + time_table(out, experiments)
