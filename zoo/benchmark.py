@@ -299,9 +299,9 @@ def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: f
 
 def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Path, linear_range: float) -> Path:
     """
-    One panel per family, mean and one std over seeds. The return axis is linear within ``+-linear_range``
-    (a random team's and the best final return) and logarithmic beyond, so that a collapse to a large negative
-    return (a routed deadlock on the grid world) does not squash every other curve flat.
+    One panel per family, mean and one std over seeds. Where a curve goes far below ``-linear_range`` (a random
+    team's and the best final return), the return axis is linear within it and logarithmic beyond, so that a
+    collapse to a large negative return (a routed deadlock on the grid world) does not squash the others flat.
     """
     import matplotlib
 
@@ -322,7 +322,9 @@ def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Pat
             legend = f"{label}{' (shipped tau)' if shipped_tau else ''} ({len(c.results)} seeds)"
             (line,) = ax.plot(c.timesteps, c.mean, "--" if label in BASELINE.values() else "-", label=legend)
             ax.fill_between(c.timesteps, c.mean - std, c.mean + std, color=line.get_color(), alpha=0.15)
-        ax.set_yscale("symlog", linthresh=1.25 * linear_range, linscale=3)
+        lowest = min(float((curves[label].mean - curves[label].returns.std(axis=0)).min()) for label in labels)
+        if lowest < -1.25 * linear_range:
+            ax.set_yscale("symlog", linthresh=1.25 * linear_range, linscale=3)
         ax.set_title(f"{experiment.env_id}: {name} family")
         ax.set_xlabel("env steps (transfer phases included)")
         ax.legend(fontsize=7)
@@ -367,7 +369,8 @@ def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
                          f"{w['machine']} ({w['date']})" for w in wall)  # fmt: skip
     total = sum(r["seconds"] for r in results) / 3600
     lines += ["", f"{len(results)} runs, {total:.2f} process-hours of training; the invocations took "
-              f"{sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all ({sessions or 'none recorded'})."]  # fmt: skip
+              f"{sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all "
+              f"({sessions or 'none recorded'})."]  # fmt: skip
     return lines
 
 
