@@ -39,8 +39,9 @@ def test_experiment_table_by_hand():
     for c in table.values():
         for result in c.results:
             result["steps"] = 8_000
-    lines = benchmark.experiment_table(Experiment("x", "Figure 0", "GridWorldMap1-v0", 8_000, 1), table, floor=-10.0)
-    assert lines[0].startswith("A random team's mean return -10.00, the best final return 0.00, so the 90% threshold is -1.00.")
+    lines = benchmark.experiment_table(Experiment("x", "Figure 0", "GridWorldMap1-v0", 8_000, 1), table, floor=-10.0, experts=-3.0)
+    assert lines[0].startswith("A random team's mean return -10.00, the best final return 0.00, so the 90% threshold is -1.00. "
+                               "The experts alone (every step routed): -3.00.")
     rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in lines[4:]}
     assert rows["vdn"][4] == "6,500 (2/2)"  # seeds at 6,000 and 7,000
     assert rows["nsr_vdn"][4] == "2,500 (2/2)"  # 2,000 and 3,000
@@ -61,6 +62,13 @@ def test_plan_seed_by_seed_with_filters_and_overrides(tmp_path):
     small = benchmark.plan((tau,), 1, "small", tmp_path)
     assert {job.overrides["nsr_tau"] for job in small} == set(benchmark.PAPER_TAUS)
     assert all(job.overrides["n_timesteps"] == benchmark.SMALL_BUDGET["n_timesteps"] for job in small)
+
+
+def test_reference_returns():
+    # The grid world's random team rarely scores; its greedy experts deadlock at the doorway from the fixed
+    # starts and collide (-20 for the team) on most of the 50 steps.
+    assert -1.0 < benchmark.reference_return("GridWorldMap1-v0", "random", n_episodes=20) < 1.0
+    assert benchmark.reference_return("GridWorldMap1-v0", "experts", n_episodes=2) < -500
 
 
 def test_unknown_experiment_is_refused(tmp_path):

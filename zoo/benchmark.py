@@ -223,13 +223,17 @@ def steps_to_threshold(curves: Curves, threshold: float) -> list[int | None]:
             for seed in curves.returns]  # fmt: skip
 
 
-def random_team_return(env_id: str, n_episodes: int = 100) -> float:
-    """The mean return of uniformly random joint actions, episodes seeded 0, 1, ...: the tables' 0%."""
+def reference_return(env_id: str, policy: str, n_episodes: int = 100) -> float:
+    """
+    The mean return of a fixed team on episodes seeded 0, 1, ...: ``"random"`` (uniform joint actions, the
+    tables' 0%) or ``"experts"`` (every agent its shipped expert's greedy action, what routing everything gives).
+    """
     import gymnasium as gym
 
     import sb3_nsr  # noqa: F401  registers the ids
+    from wrappers import NSRRouter
 
-    env = gym.make(env_id)
+    env = NSRRouter(gym.make(env_id), mode="experts", expert_probability=1.0) if policy == "experts" else gym.make(env_id)
     env.action_space.seed(0)
     returns = []
     for seed in range(n_episodes):
@@ -269,9 +273,10 @@ def format_ratio(baseline: tuple[float, bool], transfer: tuple[float, bool]) -> 
     return f"{bound}{theirs / mine:.2f}"
 
 
-def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: float) -> list[str]:
+def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: float, experts: float) -> list[str]:
     """
     :param floor: a random team's mean return, the 0% of the threshold (the best final return is 100%)
+    :param experts: the experts' mean return when they act alone (every step routed)
     """
     best = max(float(c.final.mean()) for c in curves.values())
     threshold = floor + 0.9 * (best - floor)
@@ -279,8 +284,9 @@ def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: f
     budget = {label: int(c.results[0]["steps"]) for label, c in curves.items()}
     lines = [
         f"A random team's mean return {floor:.2f}, the best final return {best:.2f}, so the 90% threshold is "
-        f"{threshold:.2f}. Steps to 90%: the mean over seeds of each seed's first evaluation at or above it (a "
-        "seed that never got there counts as the budget, marked >=), with the number of seeds that got there.", "",
+        f"{threshold:.2f}. The experts alone (every step routed): {experts:.2f}. Steps to 90%: the mean over seeds "
+        "of each seed's first evaluation at or above it (a seed that never got there counts as the budget, marked "
+        ">=), with the number of seeds that got there.", "",
         f"| run | seeds | return at {JUMP_START:.0%} of the budget | final return | steps to 90% "
         "| baseline steps / these steps | steps/s |",
         "|---|---:|---:|---:|---:|---:|---:|",
@@ -297,7 +303,9 @@ def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: f
     return lines
 
 
-def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Path, linear_range: float) -> Path:
+def plot_experiment(
+    experiment: Experiment, curves: dict[str, Curves], path: Path, linear_range: float, experts: float
+) -> Path:
     """
     One panel per family, mean and one std over seeds. Where a curve goes far below ``-linear_range`` (a random
     team's and the best final return), the return axis is linear within it and logarithmic beyond, so that a
@@ -322,6 +330,8 @@ def plot_experiment(experiment: Experiment, curves: dict[str, Curves], path: Pat
             legend = f"{label}{' (shipped tau)' if shipped_tau else ''} ({len(c.results)} seeds)"
             (line,) = ax.plot(c.timesteps, c.mean, "--" if label in BASELINE.values() else "-", label=legend)
             ax.fill_between(c.timesteps, c.mean - std, c.mean + std, color=line.get_color(), alpha=0.15)
+        if abs(experts) <= 1.25 * linear_range:  # the grid worlds' experts deadlock at the doorway: far off
+            ax.axhline(experts, color="gray", linestyle=":", linewidth=1, label="experts alone (all routed)")
         lowest = min(float((curves[label].mean - curves[label].returns.std(axis=0)).min()) for label in labels)
         if lowest < -1.25 * linear_range:
             ax.set_yscale("symlog", linthresh=1.25 * linear_range, linscale=3)
@@ -382,11 +392,11 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
         curves = experiment_curves(out, experiment)
         if not curves:
             continue
-        floor = random_team_return(experiment.env_id)
+        floor, experts = reference_return(experiment.env_id, "random"), reference_return(experiment.env_id, "experts")
         linear_range = max(abs(floor), *(abs(float(c.final.mean())) for c in curves.values() if c.final.mean() > floor), 1.0)
-        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range)
+        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range, experts)
         lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]
-        lines += experiment_table(experiment, curves, floor)
+        lines += experiment_table(experiment, curves, floor, experts)
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
     lines += ["", "## Time", ""] + time_table(out, experiments)
