@@ -7,7 +7,8 @@
 # NSR-VFT: nsr_tau (the paper's similarity threshold tau; `tau` stays SB3's soft-update coefficient),
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
 # (env steps of the NSR phase, counted in n_timesteps), nsr_target, routing_rule.
-# nsr_tau and n_step are placeholders, to be tuned: see BENCHMARKS.md.
+# n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so is GridWorldMap1-v0's nsr_tau;
+# the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).
 
 default:
   n_envs: 4
