@@ -333,7 +333,7 @@ def plot_experiment(
         if abs(experts) <= 1.25 * linear_range:  # the grid worlds' experts deadlock at the doorway: far off
             ax.axhline(experts, color="gray", linestyle=":", linewidth=1, label="experts alone (all routed)")
         lowest = min(float((curves[label].mean - curves[label].returns.std(axis=0)).min()) for label in labels)
-        if lowest < -1.25 * linear_range:
+        if lowest < -3 * linear_range:
             ax.set_yscale("symlog", linthresh=1.25 * linear_range, linscale=3)
         ax.set_title(f"{experiment.env_id}: {name} family")
         ax.set_xlabel("env steps (transfer phases included)")
