@@ -9,6 +9,7 @@ import pytest
 
 from zoo import benchmark
 from zoo.benchmark import Curves, Experiment
+from zoo.runs import team_returns
 
 
 def curves(returns: list[list[float]], algo: str, steps_per_second: float = 100.0) -> Curves:
@@ -67,8 +68,8 @@ def test_plan_seed_by_seed_with_filters_and_overrides(tmp_path):
 def test_reference_returns():
     # The grid world's random team rarely scores; its greedy experts deadlock at the doorway from the fixed
     # starts and collide (-20 for the team) on most of the 50 steps.
-    assert -1.0 < benchmark.reference_return("GridWorldMap1-v0", "random", n_episodes=20) < 1.0
-    assert benchmark.reference_return("GridWorldMap1-v0", "experts", n_episodes=2) < -500
+    assert -1.0 < team_returns("GridWorldMap1-v0", "random", n_episodes=20).mean() < 1.0
+    assert team_returns("GridWorldMap1-v0", "experts", n_episodes=2).mean() < -500
 
 
 def test_unknown_experiment_is_refused(tmp_path):

@@ -84,16 +84,24 @@ class TableQ(th.nn.Module):
         return self.table[obs[:, 0, 0].long()]
 
 
-@pytest.mark.parametrize("double_q", [True, False])
-def test_td_target_against_a_hand_computed_batch(double_q):
+# Two transitions; next-state q-values of two agents with three actions, online and target networks.
+ONLINE_Q = [[[1.0, 5.0, 0.0, 0, 0], [2.0, 0.0, 3.0, 0, 0]], [[0.0, 0.0, 9.0, 0, 0], [4.0, 1.0, 0.0, 0, 0]]]
+TARGET_Q = [[[10.0, 20.0, 30.0, 0, 0], [1.0, 2.0, 3.0, 0, 0]], [[5.0, 6.0, 7.0, 0, 0], [8.0, 9.0, 1.0, 0, 0]]]
+
+
+def table_vdn(double_q: bool):
+    """A VDN (gamma 0.5) whose networks read ONLINE_Q / TARGET_Q, and the two next observations that index them."""
     model = VDN("MlpPolicy", make_vec_env(lambda: JointEnv(predator_prey_v0.parallel_env(num_adversaries=2))),
                 gamma=0.5, double_q=double_q, **SMALL)
-    # Two transitions; next-state q-values of two agents with three actions, online and target networks.
-    online = [[[1.0, 5.0, 0.0, 0, 0], [2.0, 0.0, 3.0, 0, 0]], [[0.0, 0.0, 9.0, 0, 0], [4.0, 1.0, 0.0, 0, 0]]]
-    target = [[[10.0, 20.0, 30.0, 0, 0], [1.0, 2.0, 3.0, 0, 0]], [[5.0, 6.0, 7.0, 0, 0], [8.0, 9.0, 1.0, 0, 0]]]
-    model.q_net.agents.forward = TableQ(online).forward
-    model.q_net_target.agents.forward = TableQ(target).forward
+    model.q_net.agents.forward = TableQ(ONLINE_Q).forward
+    model.q_net_target.agents.forward = TableQ(TARGET_Q).forward
     next_obs = {"obs": th.tensor([0.0, 1.0]).reshape(2, 1, 1).expand(2, 2, 1), "state": th.zeros(2, 20)}
+    return model, next_obs
+
+
+@pytest.mark.parametrize("double_q", [True, False])
+def test_td_target_against_a_hand_computed_batch(double_q):
+    model, next_obs = table_vdn(double_q)
     rewards = th.tensor([[1.0], [-1.0]])
     dones = th.tensor([[0.0], [1.0]])  # the second transition ends the episode: no bootstrap
     # Double Q: online argmax (1, 2) for row 0 -> target values 20 + 3; without: target max 30 + 3.
@@ -103,13 +111,7 @@ def test_td_target_against_a_hand_computed_batch(double_q):
 
 
 def test_td_target_with_imposed_next_actions():
-    model = VDN("MlpPolicy", make_vec_env(lambda: JointEnv(predator_prey_v0.parallel_env(num_adversaries=2))),
-                gamma=0.5, double_q=True, **SMALL)
-    online = [[[1.0, 5.0, 0.0, 0, 0], [2.0, 0.0, 3.0, 0, 0]], [[0.0, 0.0, 9.0, 0, 0], [4.0, 1.0, 0.0, 0, 0]]]
-    target = [[[10.0, 20.0, 30.0, 0, 0], [1.0, 2.0, 3.0, 0, 0]], [[5.0, 6.0, 7.0, 0, 0], [8.0, 9.0, 1.0, 0, 0]]]
-    model.q_net.agents.forward = TableQ(online).forward
-    model.q_net_target.agents.forward = TableQ(target).forward
-    next_obs = {"obs": th.tensor([0.0, 1.0]).reshape(2, 1, 1).expand(2, 2, 1), "state": th.zeros(2, 20)}
+    model, next_obs = table_vdn(double_q=True)
     rewards, dones = th.tensor([[1.0], [-1.0]]), th.tensor([[0.0], [0.0]])
     # Row 0: agent 0 is imposed action 0 (target value 10), agent 1 keeps its greedy 2 (3).
     # Row 1: both imposed, actions 1 and 1 (6 + 9); the greedy ones would be 2 and 0 (7 + 8).

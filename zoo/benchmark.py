@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from zoo.runs import shipped_run, team_returns
+
 FAMILIES = {"VDN": ("vdn", "dvft_vdn", "nsr_vdn"), "QMIX": ("qmix", "dvft_qmix", "nsr_qmix")}
 ALL_ALGOS = (*FAMILIES["VDN"], *FAMILIES["QMIX"])
 BASELINE = {algo: family[0] for family in FAMILIES.values() for algo in family}
@@ -105,7 +107,6 @@ def run_job(job: Job) -> dict[str, Any]:
     import torch as th
 
     from zoo.callbacks import RoutedEvalCallback
-    from zoo.runs import shipped_run
 
     th.set_num_threads(1)
     run_dir = Path(job.run_dir)
@@ -221,29 +222,6 @@ def steps_to_threshold(curves: Curves, threshold: float) -> list[int | None]:
     """Per seed: the first evaluation step at which the return reaches ``threshold`` (None: never)."""
     return [int(curves.timesteps[hits[0]]) if (hits := np.flatnonzero(seed >= threshold)).size else None
             for seed in curves.returns]  # fmt: skip
-
-
-def reference_return(env_id: str, policy: str, n_episodes: int = 100) -> float:
-    """
-    The mean return of a fixed team on episodes seeded 0, 1, ...: ``"random"`` (uniform joint actions, the
-    tables' 0%) or ``"experts"`` (every agent its shipped expert's greedy action, what routing everything gives).
-    """
-    import gymnasium as gym
-
-    import sb3_nsr  # noqa: F401  registers the ids
-    from wrappers import NSRRouter
-
-    env = NSRRouter(gym.make(env_id), mode="experts", expert_probability=1.0) if policy == "experts" else gym.make(env_id)
-    env.action_space.seed(0)
-    returns = []
-    for seed in range(n_episodes):
-        env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-            total, done = total + float(reward), terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
 
 
 def experiment_curves(out: Path, experiment: Experiment) -> dict[str, Curves]:
@@ -392,7 +370,7 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
         curves = experiment_curves(out, experiment)
         if not curves:
             continue
-        floor, experts = reference_return(experiment.env_id, "random"), reference_return(experiment.env_id, "experts")
+        floor, experts = (float(team_returns(experiment.env_id, team).mean()) for team in ("random", "experts"))
         linear_range = max(abs(floor), *(abs(float(c.final.mean())) for c in curves.values() if c.final.mean() > floor), 1.0)
         figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range, experts)
         lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]

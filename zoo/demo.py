@@ -16,13 +16,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 
 from zoo.callbacks import RoutedEvalCallback
-from zoo.runs import shipped_run
+from zoo.runs import shipped_run, team_returns
 
 ENV_ID = "GridWorldMap1-v0"
 OPTIMAL_RETURN = 20.0
@@ -69,17 +68,7 @@ def main(argv: list[str] | None = None) -> None:
     if transfer:
         model.configure_router(eval_env)
     team_return, length, routed, frames = play(model, eval_env)
-    random_env = gym.make(ENV_ID)
-    random_env.action_space.seed(args.seed)
-    random_returns = []
-    for seed in range(100):
-        random_env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = random_env.step(random_env.action_space.sample())
-            total, done = total + reward, terminated or truncated
-        random_returns.append(total)
-
+    random_returns = team_returns(ENV_ID, "random", action_seed=args.seed)
     print(f"\nGreedy {name} episode, first and last frames (1, 2: robots; a, b: their goals):")
     print(frames[0], "\n", frames[-1], sep="")
     verdict = "solved" if team_return == OPTIMAL_RETURN else "not solved"

@@ -6,6 +6,8 @@ import inspect
 from dataclasses import dataclass
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
@@ -60,3 +62,27 @@ def shipped_run(algo: str, env_id: str, seed: int, overrides: dict[str, Any] | N
     n_envs = settings["n_envs"]
     model = algo_class(settings["policy"], make_env(n_envs, seed), seed=seed, **hyperparams)
     return ShippedRun(model, n_timesteps, n_envs, make_env)
+
+
+def team_returns(env_id: str, team: str = "random", n_episodes: int = 100, action_seed: int = 0) -> np.ndarray:
+    """
+    The returns of a fixed team on episodes seeded 0, 1, ...: ``"random"`` (uniform joint actions, seeded by
+    ``action_seed``) or ``"experts"`` (every agent its shipped expert's greedy action: what routing every step
+    gives).
+    """
+    import sb3_nsr  # noqa: F401  registers the ids
+    from wrappers import NSRRouter
+
+    env = gym.make(env_id)
+    if team == "experts":
+        env = NSRRouter(env, mode="experts", expert_probability=1.0)
+    env.action_space.seed(action_seed)
+    returns = []
+    for seed in range(n_episodes):
+        env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            total, done = total + float(reward), terminated or truncated
+        returns.append(total)
+    return np.array(returns)

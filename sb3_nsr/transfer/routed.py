@@ -47,6 +47,7 @@ class RoutedTeam(ValueDecomposition):
         self._current_phase: str | None = None
 
     def _phase(self, num_timesteps: int) -> str:
+        """The phase (a key of ``phase_modes``) at ``num_timesteps``: each transfer method defines its own."""
         raise NotImplementedError
 
     def _enter_phase(self, phase: str) -> None:
