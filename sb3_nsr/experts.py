@@ -69,7 +69,9 @@ def _load_checked(file: Path, agent: str, source_id: str, task) -> DQN:
             "(`python -m zoo.train_experts` trains them; `--expert-dir` / `path=` choose another folder)"
         )
     try:
-        expert = DQN.load(file, device="cpu")
+        # SB3 saves the n-step buffer class it chose itself; passing it back in makes load() warn that
+        # `n_steps` is ignored. None lets SB3 choose it again, the same way, silently.
+        expert = DQN.load(file, device="cpu", custom_objects={"replay_buffer_class": None})
     except Exception as error:  # a zip SB3 cannot read fails in many ways (zipfile, pickle, torch, json)
         raise ValueError(f"The expert for {agent} at {file} could not be loaded as an SB3 DQN: {error}") from error
     for what, expected, found in (

@@ -56,9 +56,10 @@ def test_greedy_q_policy_errors(tmp_path):
 
 
 @pytest.mark.parametrize("team_id", EXPERT_SOURCE_IDS)
-def test_load_experts_gives_one_checked_expert_per_agent(team_id):
+def test_load_experts_gives_one_checked_expert_per_agent(team_id, recwarn):
     env = gym.make(team_id)
     task = env.unwrapped.parallel_env
+    recwarn.clear()
     for experts in (sb3_nsr.load_experts(team_id), sb3_nsr.load_experts(env)):
         assert len(experts) == len(task.possible_agents)
         for agent, expert in zip(task.possible_agents, experts):
@@ -67,6 +68,8 @@ def test_load_experts_gives_one_checked_expert_per_agent(team_id):
     # Agents with the same source task share one model.
     sources = list(EXPERT_SOURCE_IDS[team_id].values())
     assert len({id(e) for e in experts}) == len(set(sources))
+    # Loading for acting says nothing (an n-step expert once made SB3 warn on every load).
+    assert [str(w.message) for w in recwarn] == []
 
 
 def copy_experts(folder, team_id):
