@@ -16,7 +16,7 @@ import sb3_nsr
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.envs import EXPERT_SOURCE_IDS, gridworld_v0
 from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
-from zoo.expert_quality import SHIPPED, evaluate, shipped_policy
+from zoo.expert_quality import SHIPPED, evaluate, by_team_ghost_start, shipped_policy
 
 GRID_EXPERTS = [env_id for env_id in SHIPPED if env_id.startswith("GridWorld")]
 
@@ -117,6 +117,14 @@ def test_shipped_policy_is_as_good_as_its_metadata(env_id):
     assert abs(result["success_rate"] - p) <= 4 * math.sqrt(max(p * (1 - p), 0.01) / n) + 1e-9
     length_noise = max(recorded["std_length"], 1.0) / math.sqrt(n)
     assert abs(result["mean_length"] - recorded["mean_length"]) <= 4 * length_noise
+
+
+def test_by_team_ghost_start_plays_each_ghost_from_its_own_start():
+    results = by_team_ghost_start(shipped_policy("PacManSingleGhost-v0"), n_episodes=3)
+    assert list(results) == ["ghost_0", "ghost_1"]
+    # ghost_0 starts where the expert was trained: its numbers are the source task's own.
+    assert results["ghost_0"] == evaluate("PacManSingleGhost-v0", shipped_policy("PacManSingleGhost-v0"), 3)
+    assert results["ghost_1"] != results["ghost_0"]
 
 
 @pytest.mark.parametrize("env_id", GRID_EXPERTS)

@@ -2,7 +2,9 @@
 
     python -m zoo.expert_quality [--episodes 200] [--expert-dir zoo/experts]
 
-Prints the Markdown table of ``BENCHMARKS.md``. Every policy plays the same seeded episodes of its task.
+Prints the Markdown tables of ``BENCHMARKS.md``: every shipped policy beside a scripted and a random one,
+and the ghost expert from each ghost's start in the team task. Every policy plays the same seeded episodes
+of its task.
 "Success" is what the task's agent wants: reaching the goal (robots), catching the prey or Pac-Man
 (adversary, ghost), not being caught before the step limit (prey, Pac-Man).
 """
@@ -76,6 +78,20 @@ def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_
     if env_id == "PacManPlayer-v0":
         result["mean_pellets"] = float(np.mean(pellets))
     return result
+
+
+def by_team_ghost_start(policy: Policy, n_episodes: int, seed: int = 0) -> dict[str, dict[str, float]]:
+    """
+    A ghost policy in the ghost's source task, started from each ghost's start in ``PacMan-v0``.
+
+    Both ghosts of the team share one expert, trained from the layout's first ``G``; the source task with
+    ``ghost_starts=(i,)`` is the same world seen from ghost ``i``'s start.
+    """
+    team = gym.make("PacMan-v0").unwrapped.parallel_env
+    return {
+        agent: evaluate("PacManSingleGhost-v0", policy, n_episodes, seed, ghost_starts=(start,))
+        for agent, start in zip(team.possible_agents, team.ghost_starts)
+    }
 
 
 def shipped_policy(env_id: str) -> Policy:
@@ -174,6 +190,15 @@ def main() -> None:
             cells.append(cell)
         goal = "not caught" if env_id in SURVIVORS else ("capture" if "Prey" in env_id or "Ghost" in env_id else "goal")
         print(f"| `{env_id}` | {goal} | " + " | ".join(cells) + " |")
+
+    print("\nThe ghosts' policies in `PacManSingleGhost-v0`, started where each ghost of `PacMan-v0` starts\n")
+    print("| team agent | shipped DQN: capture, mean return | scripted |")
+    print("|---|---:|---:|")
+    ghost = "PacManSingleGhost-v0"
+    expert, scripted = (by_team_ghost_start(policy, args.episodes) for policy in (shipped_policy(ghost), scripted_policy(ghost)))
+    for agent in expert:
+        cells = [f"{100 * r[agent]['success_rate']:.0f}%, {r[agent]['mean_return']:.1f}" for r in (expert, scripted)]
+        print(f"| `{agent}` | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
