@@ -53,6 +53,14 @@ def test_experiment_table_by_hand():
     assert rows["vdn"][2] == "-8.00"  # the jump start: the mean at 15% of the budget (1,200 -> the 2,000 point)
 
 
+def test_plot_of_a_partial_experiment(tmp_path):
+    # --report-only while the suite runs: one family has finished runs, the other none yet.
+    partial = {"vdn": curves([[-10, -8, -4], [-10, -6, -2]], "vdn")}
+    experiment = Experiment("x", "Figure 0", "GridWorldMap1-v0", 3_000, 1)
+    path = benchmark.plot_experiment(experiment, partial, tmp_path / "x.png", linear_range=10.0, experts=-3.0)
+    assert path.is_file()
+
+
 def test_plan_seed_by_seed_with_filters_and_overrides(tmp_path):
     experiments = benchmark.SUITES["paper"][:1]
     jobs = benchmark.plan(experiments, 2, "full", tmp_path, params={"nsr_bootstrap": "executed"}, algos=["nsr_vdn", "qmix"])

@@ -310,7 +310,8 @@ def plot_experiment(
             ax.fill_between(c.timesteps, c.mean - std, c.mean + std, color=line.get_color(), alpha=0.15)
         if abs(experts) <= 1.25 * linear_range:  # the grid worlds' experts deadlock at the doorway: far off
             ax.axhline(experts, color="gray", linestyle=":", linewidth=1, label="experts alone (all routed)")
-        lowest = min(float((curves[label].mean - curves[label].returns.std(axis=0)).min()) for label in labels)
+        # A family with no finished run yet (a partial --report-only) leaves its panel empty.
+        lowest = min((float((curves[lab].mean - curves[lab].returns.std(axis=0)).min()) for lab in labels), default=0.0)
         if lowest < -3 * linear_range:
             ax.set_yscale("symlog", linthresh=1.25 * linear_range, linscale=3)
         ax.set_title(f"{experiment.env_id}: {name} family")
