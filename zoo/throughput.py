@@ -1,15 +1,17 @@
 """Training throughput of the team learners, beside SB3's DQN, with where the time goes.
 
-    python -m zoo.throughput [--steps 20000]
+    python -m zoo.throughput [--steps 20000] [--compile]
 
-Two tables, Markdown, one torch thread, one process (the ones in ``BENCHMARKS.md``):
+Markdown tables, one torch thread, one process (the ones in ``BENCHMARKS.md``):
 
 1. env steps per second, learning included, of VDN and QMIX on ``GridWorldMap1-v0`` and ``PredatorPrey-v0``
    beside SB3's ``DQN`` on the matching source task, all with the same network (MLP 64-64), batch size
    (32), train frequency (every 4 steps) and optimizer (Adam, fused), measured in one run;
 2. QMIX on ``PredatorPrey-v0`` at the reference implementation's sampling rate of 32 sampled transitions per
    env step (``train_freq=25, batch_size=800``), against the task's own random-action step rate, with the
-   time split into acting, env, updates and the rest of SB3's loop.
+   time split into acting, env, updates and the rest of SB3's loop;
+3. with ``--compile``: the milliseconds of one VDN and QMIX update with the loss eager and through
+   ``torch.compile`` (Inductor's C++ backend; needs a C++ compiler).
 """
 
 from __future__ import annotations
@@ -57,6 +59,21 @@ def train_and_time(algo, env_id: str, n_steps: int, **kwargs) -> tuple[float, di
     return n_steps / totals["total"], dict(totals)
 
 
+def update_milliseconds(algo, env_id: str, compiled: bool, n_updates: int = 300, **kwargs) -> float:
+    """
+    Milliseconds per gradient step of ``algo`` on ``env_id`` after 2,000 steps of learning, with its loss
+    eager or through ``torch.compile`` (the first updates, where compilation happens, are not timed).
+    """
+    model = algo("MlpPolicy", make_vec_env(env_id, n_envs=1, seed=0), seed=0, **kwargs)
+    model.learn(2_000)
+    if compiled:
+        model.compute_loss = th.compile(model.compute_loss, dynamic=False)
+    model.train(20, model.batch_size)
+    start = time.perf_counter()
+    model.train(n_updates, model.batch_size)
+    return (time.perf_counter() - start) / n_updates * 1e3
+
+
 def random_steps_per_second(env_id: str, n_steps: int) -> float:
     env = make_vec_env(env_id, n_envs=1, seed=0)
     env.action_space.seed(0)
@@ -71,6 +88,7 @@ def random_steps_per_second(env_id: str, n_steps: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
+    parser.add_argument("--compile", action="store_true", help="also time one update with torch.compile of the loss")
     args = parser.parse_args()
     th.set_num_threads(1)
 
@@ -100,6 +118,14 @@ def main() -> None:
     share = {key: 100 * parts[key] / parts["total"] for key in ("acting", "env", "updates")}
     print(f"| {random_rate:,.0f} | {rate:,.0f} | {rate / random_rate:.2f} | {share['acting']:.0f}% | "
           f"{share['env']:.0f}% | {share['updates']:.0f}% | {100 * rest / parts['total']:.0f}% |")
+
+    if args.compile:
+        print("\nMilliseconds per update (batch 32), the loss eager or through `torch.compile`:\n")
+        print("| team task | VDN eager | VDN compiled | QMIX eager | QMIX compiled |")
+        print("|---|---:|---:|---:|---:|")
+        for team_id in PAIRS:
+            times = [update_milliseconds(algo, team_id, compiled, **common) for algo in (VDN, QMIX) for compiled in (False, True)]
+            print(f"| `{team_id}` | " + " | ".join(f"{t:.2f}" for t in times) + " |")
 
 
 if __name__ == "__main__":
