@@ -16,7 +16,7 @@ import sb3_nsr
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.envs import EXPERT_SOURCE_IDS, gridworld_v0
 from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
-from zoo.expert_quality import SHIPPED, evaluate, by_team_ghost_start, shipped_policy
+from zoo.expert_quality import SHIPPED, by_team_ghost_start, evaluate, shipped_policy
 
 GRID_EXPERTS = [env_id for env_id in SHIPPED if env_id.startswith("GridWorld")]
 
