@@ -7,7 +7,8 @@
 # NSR-VFT: nsr_tau (the paper's similarity threshold tau; `tau` stays SB3's soft-update coefficient),
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
 # (env steps of the NSR phase, counted in n_timesteps), nsr_target, routing_rule.
-# n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so is GridWorldMap1-v0's nsr_tau;
+# n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
+# and the grid ids' nsr_bootstrap;
 # the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).
 
 default:
@@ -54,6 +55,10 @@ GridWorldMap1-v0:
   # far room (zoo.similarity, BENCHMARKS.md).
   nsr_reset_options:
     random_starts: true
+  # The TD target values the next state by the action the router will execute there. With the paper's greedy
+  # target the team learns to step back into a routed cell whose expert sends it back, forever
+  # (BENCHMARKS.md, "Transfer on the grid world").
+  nsr_bootstrap: executed
 
 GridWorldMap2-v0:
   n_envs: 4
@@ -79,6 +84,10 @@ GridWorldMap2-v0:
   # far room (zoo.similarity, BENCHMARKS.md).
   nsr_reset_options:
     random_starts: true
+  # The TD target values the next state by the action the router will execute there. With the paper's greedy
+  # target the team learns to step back into a routed cell whose expert sends it back, forever
+  # (BENCHMARKS.md, "Transfer on the grid world").
+  nsr_bootstrap: executed
 
 # Captures are rare under random actions: frequent target updates and a long exploration phase let the few
 # early captures reach the chase (BENCHMARKS.md, "VDN and QMIX learn").

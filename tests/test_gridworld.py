@@ -115,10 +115,12 @@ def test_spaces_and_observations():
 
 def test_reaching_goal_is_rewarded_once_and_absorbing():
     env = gridworld_v0.parallel_env()
-    env.reset(options=placed(robot_1=(5, 8), robot_2=(1, 9)))
-    _, rew, term, trunc, _ = step(env, EAST, SOUTH)
+    _, infos = env.reset(options=placed(robot_1=(5, 8), robot_2=(1, 9)))
+    assert not infos["robot_1"]["finished"] and not infos["robot_2"]["finished"]
+    _, rew, term, trunc, infos = step(env, EAST, SOUTH)
     assert rew == {"robot_1": 10.0, "robot_2": 0.0}
     assert env.positions["robot_1"] == (5, 9) and env.finished["robot_1"]
+    assert infos["robot_1"]["finished"] and not infos["robot_2"]["finished"]
     assert not any(term.values()) and not any(trunc.values()) and env.agents == ["robot_1", "robot_2"]
     for action in (NORTH, WEST, STOP):
         _, rew, _, _, _ = step(env, action, STOP)
@@ -144,12 +146,17 @@ def test_doorway_collision():
     assert env.positions == {"robot_1": DOOR, "robot_2": (3, 6)}
 
 
-def test_swap_collision_and_following_is_not_a_collision():
+def test_swap_through_the_doorway_collision_and_following_is_not_a_collision():
     env = gridworld_v0.parallel_env()
     env.reset(options=placed(robot_1=(3, 4), robot_2=DOOR))
     _, rew, _, _, _ = step(env, EAST, WEST)
     assert rew == {"robot_1": -10.0, "robot_2": -10.0}
     assert env.positions == {"robot_1": (3, 4), "robot_2": DOOR}
+    env.reset(options=placed(robot_1=DOOR, robot_2=(3, 6)))
+    _, rew, _, _, _ = step(env, EAST, WEST)  # from the other side
+    assert rew == {"robot_1": -10.0, "robot_2": -10.0}
+    assert env.positions == {"robot_1": DOOR, "robot_2": (3, 6)}
+    env.reset(options=placed(robot_1=(3, 4), robot_2=DOOR))
     _, rew, _, _, _ = step(env, EAST, EAST)
     assert rew == {"robot_1": 0.0, "robot_2": 0.0}
     assert env.positions == {"robot_1": DOOR, "robot_2": (3, 6)}
@@ -175,8 +182,9 @@ def test_bump_outside_the_doorway_blocks_without_penalty():
     _, rew, _, _, _ = step(env, EAST, STOP)  # into the standing robot
     assert rew == {"robot_1": 0.0, "robot_2": 0.0}
     assert env.positions == {"robot_1": (2, 3), "robot_2": (2, 4)}
-    _, rew, _, _, _ = step(env, EAST, WEST)  # a swap is a collision anywhere
-    assert rew == {"robot_1": -10.0, "robot_2": -10.0}
+    _, rew, _, _, _ = step(env, EAST, WEST)  # a swap outside the doorway: they cannot pass, for free
+    assert rew == {"robot_1": 0.0, "robot_2": 0.0}
+    assert env.positions == {"robot_1": (2, 3), "robot_2": (2, 4)}
 
 
 def test_moving_into_a_wall():

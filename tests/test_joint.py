@@ -30,7 +30,8 @@ class ToyEnv(ParallelEnv):
     A toy team task. Agent ``i`` walks on a line: action 0 stays, 1 steps right, 2 steps left (clipped to
     [0, 10]). Its observation is ``[i, position, t]`` and its local view ``[position]``; its reward is
     ``position / 10 + i``. The episode truncates for everyone after ``max_steps`` steps; ``schedule`` makes
-    chosen agents finish earlier: ``{agent: (step, "term" | "trunc" | "both")}``. No state, no team reward.
+    chosen agents finish earlier: ``{agent: (step, "term" | "trunc" | "both" | "finish")}``, where ``"finish"``
+    keeps the agent in the task with ``infos[agent]["finished"]`` set from then on. No state, no team reward.
     """
 
     metadata = {"name": "toy_v0", "render_modes": ["ansi"], "render_fps": 4}
@@ -65,7 +66,10 @@ class ToyEnv(ParallelEnv):
 
     def _infos(self):
         index = self.possible_agents.index
-        return {a: {"local_obs": np.array([self.pos[index(a)]], dtype=np.float32)} for a in self.agents}
+        infos = {a: {"local_obs": np.array([self.pos[index(a)]], dtype=np.float32)} for a in self.agents}
+        for agent in self.finished:
+            infos[agent]["finished"] = True
+        return infos
 
     def reset(self, seed=None, options=None):
         if seed is not None or not hasattr(self, "rng"):
@@ -74,6 +78,7 @@ class ToyEnv(ParallelEnv):
         self.pos = self.rng.integers(0, 11, len(self.possible_agents)).astype(np.float32)
         self.t = 0
         self.received = []
+        self.finished: set[str] = set()
         return {a: self._observe(a) for a in self.agents}, self._infos()
 
     def step(self, actions):
@@ -89,6 +94,8 @@ class ToyEnv(ParallelEnv):
         truncs = {a: self.t >= self.max_steps for a in self.agents}
         for agent, (when, kind) in self.schedule.items():
             if agent in self.agents and self.t == when:
+                if kind == "finish":
+                    self.finished.add(agent)
                 terms[agent] = kind in ("term", "both")
                 truncs[agent] = kind in ("trunc", "both")
         infos = self._infos()
@@ -439,6 +446,35 @@ def test_agent_leaving_early():
     assert obs["obs"][1].any()
     env.step([0, 0, 0])
     assert task.received[-1] == {"toy_0": 0, "toy_1": 0, "toy_2": 0}
+
+
+def test_agent_finished_but_still_present():
+    """A task's ``infos[agent]["finished"]`` (a robot parked on its goal) ends that agent's own episode only."""
+    env = make_toy(ToyEnv, max_steps=4, schedule={"toy_1": (2, "finish")})
+    task = env.parallel_env
+    env.reset(seed=2)
+    _, _, _, _, info = env.step([1, 1, 1])
+    assert "agents_done" not in info
+    _, _, terminated, truncated, info = env.step([1, 1, 1])
+    assert not terminated and not truncated
+    np.testing.assert_array_equal(info["agents_done"], [False, True, False])
+    np.testing.assert_array_equal(info["agents_terminated"], [False, True, False])
+    # Still in the task: its observation, local view and reward are the task's, and its action is sent.
+    obs, reward, _, _, info = env.step([1, 2, 1])
+    assert task.received[-1] == {"toy_0": 1, "toy_1": 2, "toy_2": 1}
+    assert obs["obs"][1, 0] == 1 and obs["obs"][1, 2] == 3
+    assert info["local_obs"][1, 0] == task.pos[1] and info["rewards"][1] == pytest.approx(task.pos[1] / 10 + 1)
+    assert reward == pytest.approx(float(info["rewards"].sum()), rel=1e-6)
+    # The others hit the time limit: the team episode is truncated; toy_1's own episode stays terminated.
+    _, _, terminated, truncated, info = env.step([1, 1, 1])
+    assert truncated and not terminated
+    np.testing.assert_array_equal(info["agents_terminated"], [False, True, False])
+    # Everyone finished: the team episode is over, and terminated.
+    env = make_toy(ToyEnv, schedule={a: (2, "finish") for a in ("toy_0", "toy_1", "toy_2")})
+    steps = run_episode(env)
+    assert len(steps) == 2 and steps[-1][2] is True and steps[-1][3] is False
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step([0, 0, 0])
 
 
 def test_agent_leaving_early_heterogeneous():

@@ -8,23 +8,23 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from sb3_nsr.envs.gridworld_v0 import MAPS, bfs_distances, parse_layout
-from zoo.similarity import CSV_COLUMNS, largest, similarity_table, write_csv
+from zoo.similarity import CSV_COLUMNS, Row, largest, median_lines, similarity_table, write_csv
 
 ENV = "GridWorldMap1-v0"
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = parse_layout(MAPS["map1"])
 FLOOR = {tuple(int(x) for x in c) for c in np.argwhere(~LAYOUT.walls)}
-# Measured (bootstrapped, N=1, delta 0.8, gamma 0.9, random NSR-phase starts, seeds 0-2, 10k and 20k NSR steps):
-# robot 1's two largest D lie on the doorway and the cell before it; the 3rd / 4th do not (see the xfail below).
+# Measured (bootstrapped, delta 0.8, gamma 0.9, random NSR-phase starts, seeds 0-2, 10k and 20k NSR steps; BENCHMARKS.md,
+# "Which NSR target"): with N = 2 (the paper's Definition 3 takes N > 1) robot 1's four largest D lie within two
+# steps of the doorway, as in Figure 5a; with N = 1, D looks one step ahead, and only the doorway and the cell
+# before it stand out.
 CI_NSR_STEPS = 10_000
 
 
-@pytest.fixture(scope="module")
-def ci_rows():
-    return similarity_table(ENV, nsr_steps=CI_NSR_STEPS, n_step=1, delta=0.8, target="bootstrapped", gamma=0.9, seed=0)
+def _rows(n_step: int):
+    return similarity_table(ENV, nsr_steps=CI_NSR_STEPS, n_step=n_step, delta=0.8, target="bootstrapped", gamma=0.9, seed=0)
 
 
 def test_csv_columns_and_rows(tmp_path: Path) -> None:
@@ -46,20 +46,21 @@ def test_csv_columns_and_rows(tmp_path: Path) -> None:
     assert all(r.doorway_distance == doorway[r.row, r.col] for r in rows)
 
 
-def test_largest_distances_at_the_doorway(ci_rows) -> None:
-    """What holds at a CI budget: robot 1's two largest D are within two steps of the doorway."""
-    top = largest(ci_rows, "robot_1")
-    assert all(r.doorway_distance <= 2 for r in top[:2]), [(r.row, r.col, r.D, r.doorway_distance) for r in top]
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "the issue's check does not hold on our task: robot 1's two largest D are the doorway cells, but its 3rd and 4th "
-    "lie 3-6 steps away, on robot 2's route through robot 1's room ((4, 3), (5, 2)) or by robot 1's goal, where "
-    "swaps cost -10 too; measured with random NSR-phase starts, seeds 0-2 (BENCHMARKS.md)"))  # fmt: skip
-def test_issue_check_four_largest_within_two_steps(ci_rows) -> None:
+def test_issue_check_four_largest_within_two_steps() -> None:
     """The issue: on GridWorldMap1-v0 robot 1's four largest D lie within two steps of the doorway (Figure 5a)."""
-    top = largest(ci_rows, "robot_1")
+    top = largest(_rows(n_step=2), "robot_1")
     assert all(r.doorway_distance <= 2 for r in top), [(r.row, r.col, r.D, r.doorway_distance) for r in top]
+
+
+def test_one_step_distances_single_out_the_doorway_and_its_approach() -> None:
+    top = largest(_rows(n_step=1), "robot_1")
+    assert all(r.doorway_distance <= 1 for r in top[:2]), [(r.row, r.col, r.D, r.doorway_distance) for r in top]
+    assert top[2].D < top[1].D / 4
+
+
+def test_median_lines() -> None:
+    rows = [Row("robot_1", 0, c, 1, d, dist) for c, (d, dist) in enumerate([(4.0, 0), (2.0, 2), (1.0, 1), (0.5, 3), (0.3, 6)])]
+    assert median_lines(rows) == "robot_1: median D 2.00 within 2 steps of the doorway, 0.40 elsewhere"
 
 
 def test_command_writes_the_three_files(tmp_path: Path) -> None:
@@ -70,3 +71,4 @@ def test_command_writes_the_three_files(tmp_path: Path) -> None:
         assert (tmp_path / name).is_file() and (tmp_path / name).stat().st_size > 0
         assert f"wrote {tmp_path / name}" in proc.stdout
     assert "robot_1" in proc.stdout and "doorway distance" in proc.stdout
+    assert "robot_1: median D" in proc.stdout and "within 2 steps of the doorway" in proc.stdout

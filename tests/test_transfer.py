@@ -187,6 +187,28 @@ def test_collector_uses_truncation_and_final_values():
     np.testing.assert_allclose(collector.samples()[1][:, 0], [2.0, 2.0])
 
 
+def test_a_robot_s_own_episode_ends_on_its_goal():
+    """Robot 1 reaches its goal on the first step of a 3-step episode: from then on the router leaves it out
+    (no expert q for DVFT), and its NSR samples stop there, unbootstrapped, as its source task's episode does."""
+    router = NSRRouter(gym.make("GridWorldMap1-v0", max_steps=3), experts=stub_experts(), mode="team")
+    router.configure(report_start_views=True)
+    router.reset(seed=0, options={"positions": {"robot_1": (5, 8), "robot_2": (1, 9)}})
+    collector = NSRCollector(gamma=0.9, n_step=1, target="bootstrapped")
+    east, south, stop = 2, 1, 4
+    for step, action in enumerate([(east, south), (stop, south), (stop, stop)]):
+        _, _, terminated, truncated, info = router.step(np.array(action))
+        assert info["agents_done"].tolist() == [True, step == 2]  # robot 2's ends with the time limit
+        assert info["agents_terminated"].tolist() == [True, False]
+        assert np.isnan(info["expert_q_executed"][0]) == (step > 0) and not np.isnan(info["expert_q_executed"][1])
+        info["TimeLimit.truncated"] = truncated and not terminated  # what SB3's VecEnv adds
+        collector.add(np.array([terminated or truncated]), [info])
+    assert truncated and not terminated and info["rewards"][0] == 0
+    _, targets = collector.samples()
+    # Robot 1: +10 on its goal and nothing after; robot 2: 0 + 0.9 * its stub expert's max q (1.0), truncated.
+    np.testing.assert_allclose(targets[:, 0], [10.0, np.nan, np.nan])
+    np.testing.assert_allclose(targets[:, 1], [0.9, 0.9, 0.9])
+
+
 def test_collector_rejects_an_unknown_target():
     with pytest.raises(ValueError, match="target"):
         NSRCollector(0.9, 1, "lambda")
@@ -605,6 +627,25 @@ def test_dvft_loss_against_an_independent_computation(alpha):
     assert loss.item() == pytest.approx(alpha * distillation + (1 - alpha) * td, rel=1e-5)
     model._current_phase = "learn"
     assert model.compute_loss(batch).item() == pytest.approx(td, rel=1e-5)
+
+
+def test_dvft_distils_nothing_for_an_agent_whose_episode_is_over():
+    model = _dvft_with_filled_buffer(alpha=1.0)
+    sampled = model.replay_buffer.sample(16)
+    expert_q = th.linspace(-2.0, 3.0, 32).reshape(16, 2)
+    expert_q[::2, 0] = th.nan  # robot 1 already on its goal in every other transition
+    batch = ExpertQReplayBufferSamples(sampled.observations, sampled.actions, sampled.next_observations,
+                                       sampled.dones, sampled.rewards, expert_q)
+    with th.no_grad():
+        q = model.q_net(batch.observations["obs"])
+        chosen = q.gather(2, batch.actions.long().unsqueeze(2)).squeeze(2)
+    squared = (expert_q - chosen) ** 2
+    expected = (squared[:, 1].sum() + squared[1::2, 0].sum()) / 16
+    model._current_phase = "pretrain"
+    loss = model.compute_loss(batch)
+    assert loss.item() == pytest.approx(expected.item(), rel=1e-5)
+    loss.backward()
+    assert all(th.isfinite(p.grad).all() for p in model.q_net.parameters() if p.grad is not None)
 
 
 def test_dvft_phases():

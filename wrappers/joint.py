@@ -28,6 +28,11 @@ Decisions (they hold for any task, including ones this module has never seen):
   ``info["TimeLimit.truncated"]``). An agent that leaves without either flag counts as truncated.
 - **Agents leaving early** (generic PettingZoo tasks): from the step after they finish, their observation and
   local-view rows are zeros, their reward is 0, and their part of the joint action is not sent to the task.
+- **Agents finished but still present** (a robot parked on its goal, still blocking the cell): a task says that an
+  agent's own episode is over while the agent stays in the task with ``infos[agent]["finished"] = True``. From
+  that step on the agent counts as done and terminated (``info["agents_done"]``, ``info["agents_terminated"]``),
+  so per-agent learners (the NSR model, the router) end its episode there. Everything else goes on as the task
+  has it: its rows are the task's observation, local view and reward, and its action is still sent.
 - **Actions.** Every agent needs a ``Discrete`` action space starting at 0 (``TypeError`` otherwise).
 - **Action checks.** ``step`` accepts an integer array-like (numpy integers or Python ints) of shape
   ``(n_agents,)`` within ``action_space.nvec``; anything else, floats included even when integral, raises
@@ -150,8 +155,8 @@ class JointEnv(gym.Env):
     ``"rewards"`` (float32 array of per-agent rewards) and, when the task has ``local_observation_space(agent)``,
     ``"local_obs"`` (the agents' local views stacked like the observations, of ``self.local_observation_space``).
     Once some agent has finished, every step's ``info`` also holds ``"agents_done"`` (bool per agent: its own
-    episode is over) and ``"agents_terminated"`` (it ended by termination, not truncation); steps without these
-    keys have every agent still in.
+    episode is over, because it left the task or its info says ``"finished"``) and ``"agents_terminated"`` (it
+    ended by termination, not truncation); steps without these keys have every agent still in.
 
     :param parallel_env: the task; its ``possible_agents`` are the learners, each with a ``Discrete`` action space
     :param state: ``None``: the task's ``state()`` if it has a ``state_space``, else the concatenated observations;
@@ -203,8 +208,10 @@ class JointEnv(gym.Env):
         self.metadata = dict(getattr(parallel_env, "metadata", {}) or {})
         self.metadata.setdefault("render_modes", [])
 
-        # Per-episode bookkeeping: ``_done[i]`` once agent i has finished; the fast path runs while nobody has.
+        # Per-episode bookkeeping: ``_done[i]`` once agent i has finished, ``_left[i]`` once it is no longer in the
+        # task (a finished agent may stay); the fast path runs while nobody has finished.
         self._done = np.zeros(self.n_agents, dtype=bool)
+        self._left = np.zeros(self.n_agents, dtype=bool)
         self._terminated = np.zeros(self.n_agents, dtype=bool)
         self._all_live = True
         self._episode_over = True
@@ -229,6 +236,7 @@ class JointEnv(gym.Env):
         observations, infos = self.parallel_env.reset(seed=seed, options=options)
         live = set(self.parallel_env.agents)
         self._done[:] = [agent not in live for agent in self.agents]
+        self._left[:] = self._done
         self._terminated[:] = False
         self._all_live = not self._done.any()
         self._episode_over = False
@@ -266,12 +274,17 @@ class JointEnv(gym.Env):
         agents = self.agents
         if self._all_live:
             return self._step_all_live(dict(zip(agents, acts)))
-        return self._step_partial({a: act for a, act, done in zip(agents, acts, self._done) if not done})
+        return self._step_partial({a: act for a, act, left in zip(agents, acts, self._left) if not left})
 
     def _step_all_live(self, actions: dict[str, int]):
         agents = self.agents
         observations, rewards, terminations, truncations, infos = self.parallel_env.step(actions)
-        if any(terminations.values()) or any(truncations.values()) or len(self.parallel_env.agents) != self.n_agents:
+        if (
+            any(terminations.values())
+            or any(truncations.values())
+            or len(self.parallel_env.agents) != self.n_agents
+            or any(info.get("finished", False) for info in infos.values())
+        ):
             # Someone finished: let the general path do the bookkeeping (its observations are still all present).
             return self._finish_step(observations, rewards, terminations, truncations, infos)
         obs = self._obs.stack([observations[a] for a in agents])
@@ -287,26 +300,30 @@ class JointEnv(gym.Env):
 
     def _finish_step(self, observations, rewards, terminations, truncations, infos):
         agents = self.agents
-        was_done = self._done.copy()
+        was_done, was_left = self._done.copy(), self._left.copy()
         still_in = set(self.parallel_env.agents)
         all_terminated = True
         finished_any = False
         for i, agent in enumerate(agents):
-            if was_done[i]:
+            if was_left[i]:
                 continue
             term = bool(terminations.get(agent, False))
             trunc = bool(truncations.get(agent, False))
-            if term or trunc or agent not in still_in:
+            leaving = term or trunc or agent not in still_in
+            self._left[i] = leaving
+            finished = bool(infos.get(agent, {}).get("finished", False))
+            if not was_done[i] and (leaving or finished):
                 self._done[i] = True
-                self._terminated[i] = term
+                # An agent that terminated, or finished its task, in the step the time limit came counts as
+                # terminated (gymnasium's precedence).
+                self._terminated[i] = term or finished
                 finished_any = True
-                # An agent both terminated and truncated counts as terminated (gymnasium's precedence).
-                all_terminated = all_terminated and term
+                all_terminated = all_terminated and bool(self._terminated[i])
         self._all_live = not self._done.any()
 
-        # Agents done before this step show zeros; those finishing now still show their last observation.
-        obs = self._obs.stack_partial([None if was_done[i] else observations.get(a) for i, a in enumerate(agents)])
-        reward_list = [0.0 if was_done[i] else float(rewards.get(a, 0.0)) for i, a in enumerate(agents)]
+        # Agents that left before this step show zeros; those leaving now still show their last observation.
+        obs = self._obs.stack_partial([None if was_left[i] else observations.get(a) for i, a in enumerate(agents)])
+        reward_list = [0.0 if was_left[i] else float(rewards.get(a, 0.0)) for i, a in enumerate(agents)]
         info: dict[str, Any] = {
             "rewards": np.array(reward_list, dtype=np.float32),
             "agents_done": self._done.copy(),
@@ -314,7 +331,7 @@ class JointEnv(gym.Env):
         }
         if self._local is not None:
             info["local_obs"] = self._local.stack_partial(
-                [None if was_done[i] or a not in infos else infos[a].get("local_obs") for i, a in enumerate(agents)]
+                [None if was_left[i] or a not in infos else infos[a].get("local_obs") for i, a in enumerate(agents)]
             )
         team = self._team_reward(rewards) if self._team_reward is not None else sum(reward_list)
 

@@ -39,7 +39,8 @@ class NSRRouter(gym.Wrapper):
     * ``"nsr_distance"``: per agent, ``D_i`` (``"route"`` mode; NaN for an agent whose own episode is over, such
       as a robot on its goal: it takes no part in the rule);
     * ``"expert_values"``: per agent, ``max_a q_i(s_i, a)`` at the state the step started from, and
-      ``"expert_q_executed"``: ``q_i(s_i, executed a_i)``;
+      ``"expert_q_executed"``: ``q_i(s_i, executed a_i)`` (NaN for an agent whose own episode was already over:
+      its source task has no such state);
     * ``"start_local_obs"``: the local views the step started from, when ``report_start_views`` is set (the
       NSR phase fits on them);
     * at the end of an episode, ``"final_expert_values"``: ``max_a q_i`` at the last state;
@@ -140,7 +141,7 @@ class NSRRouter(gym.Wrapper):
     def routing(self, local_obs: np.ndarray, agents_done: np.ndarray, q_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``"route"`` mode's decision at one state: ``D`` per agent and which agents follow their experts."""
         nsr = np.array([net(local_obs[i][None])[0, 0] for i, net in enumerate(self.nsr_networks)])
-        # Agents whose own episode is over take no part: their view is empty, their action ignored.
+        # Agents whose own episode is over (a robot on its goal) take no part: the task ignores their actions.
         distance = np.where(agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
         similar = (distance <= self.tau) | agents_done
         routed = (similar.all() if self.rule == "joint" else similar) & ~agents_done
@@ -154,7 +155,7 @@ class NSRRouter(gym.Wrapper):
         if self._local_obs is None:
             raise gym.error.ResetNeeded("NSRRouter.step() before reset()")
         team_action = np.asarray(action, dtype=np.int64).reshape(self.n_agents)
-        start_views = self._local_obs
+        start_views, done_at_start = self._local_obs, self._agents_done
         q_values, decision = self._current if self._current is not None else self._decide(start_views)
         greedy = q_values.argmax(axis=1)
         extra: dict[str, Any] = {}
@@ -177,7 +178,7 @@ class NSRRouter(gym.Wrapper):
         info[EXECUTED_ACTION_KEY] = executed
         info["routed"] = routed
         info["expert_values"] = q_values.max(axis=1)
-        info["expert_q_executed"] = q_values[np.arange(self.n_agents), executed]
+        info["expert_q_executed"] = np.where(done_at_start, np.nan, q_values[np.arange(self.n_agents), executed])
         info.update(extra)
         if self.report_start_views:
             info["start_local_obs"] = start_views

@@ -1,6 +1,7 @@
 """Where the team task differs from the robots' source tasks: the NSR distance ``D`` per cell (Figures 5 / 6).
 
-    python -m zoo.similarity --env GridWorldMap1-v0 --nsr-steps 20000 --out docs/figures
+    python -m zoo.similarity --env GridWorldMap1-v0 --n-step 2 --out docs/figures        # the pictures in docs/figures
+    python -m zoo.similarity --env GridWorldMap2-v0 --n-step 2 --out docs/figures
     python -m zoo.similarity --env GridWorldMap2-v0 --target literal --n-step 3 --tau 1.0
     python -m zoo.similarity --trained-agent logs/nsr_qmix/GridWorldMap1-v0_1/GridWorldMap1-v0.zip
     python -m zoo.similarity --env PredatorPrey-v0 --nsr-steps 20000 --gamma 0.95
@@ -26,8 +27,8 @@
    team's action is the experts' own greedy action, so routing changes nothing: the experts' greedy path is
    drawn under the router in route mode with ``--tau``, solid where ``max_i D_i <= tau`` (the joint rule would
    route) and dashed where it would hand control to the team.
-4. Printed: the files written, and per robot the 4 cells of largest ``D`` with their BFS distance to the
-   (nearest) doorway.
+4. Printed: the files written, per robot the 4 cells of largest ``D`` with their BFS distance to the (nearest)
+   doorway, and its median ``D`` within two steps of the doorway and elsewhere.
 
 ``--env PredatorPrey-v0``: the same NSR phase (experts with probability ``--delta``), then ``D`` of every
 visited adversary view against that adversary's distance to the prey, binned; written as
@@ -247,6 +248,17 @@ def top_table(rows: list[Row]) -> str:
             lines.append((agent, str(rank), f"({r.row}, {r.col})", f"{r.D:.4f}", str(r.doorway_distance), str(r.visits)))
     widths = [max(len(line[i]) for line in lines) for i in range(len(lines[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in lines)
+
+
+def median_lines(rows: list[Row], near: int = 2) -> str:
+    """Per robot, the median ``D`` on the cells within ``near`` steps of the doorway and on the others."""
+    lines = []
+    for agent in dict.fromkeys(r.agent for r in rows):
+        near_d = [r.D for r in rows if r.agent == agent and r.doorway_distance <= near]
+        far_d = [r.D for r in rows if r.agent == agent and r.doorway_distance > near]
+        lines.append(f"{agent}: median D {np.median(near_d):.2f} within {near} steps of the doorway, "
+                     f"{np.median(far_d):.2f} elsewhere")  # fmt: skip
+    return "\n".join(lines)
 
 
 # ------------------------------------------------------------------------------------------------ episode
@@ -479,6 +491,7 @@ def main(argv: list[str] | None = None) -> int:
         labels = ("max D <= tau (routed)", "max D > tau (team would act)")
     trajectory = plot_trajectory(episode, layout, agents, args.env, out / f"trajectory_{args.env}.png", title, labels)
     print(top_table(rows))
+    print(median_lines(rows))
     routed = episode["routed"]
     print(f"episode: {len(routed)} steps, routed fraction {routed.mean():.3f}, team return {episode['team_return']:g}")
     for path in (csv_path, heatmap, trajectory):

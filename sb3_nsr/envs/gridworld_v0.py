@@ -35,19 +35,25 @@ event                                                   reward
 the robot enters its goal                               +10 (once)
 collision: both robots would be in the doorway at once  -10 to each robot still under way; both
 (both move in, or one moves in while the other stands   stay where they were (a finished robot's
-there), or they would swap cells (anywhere)             reward stays 0)
+there), or they would swap cells through the doorway    reward stays 0)
+(one leaves it as the other enters)
 bump: both would end in the same cell outside the       0; both stay where they were (two robots
-doorway (also into a robot standing there)              never share a cell)
+doorway (also into a robot standing there), or they     never share a cell, nor pass through each
+would swap two cells outside the doorway                other)
 anything else, and every step after reaching the goal   0
 ======================================================  ===========================================
 
-Collisions are the issue's and the paper's (Section 4.1: "if both agents end up in the shaded state (the
-doorway), we think collision occurs"): the robots interact at the doorway and nowhere else, except that
-they cannot pass through each other.
+Collisions are the paper's (Section 4: "only one agent can pass the doorway at each step. If both the agents
+reach the doorway at the same time, collision will occur"; Section 4.1: "the agents can walk freely in most
+areas"): the robots interact at the doorway and nowhere else, except that they cannot pass through each other.
+The first version of this task also charged a swap outside the doorway -10; the robots then interacted in any
+cell, and the NSR distance could not show the paper's Figure 5a (BENCHMARKS.md, "Which NSR target").
 
 A robot that reached its goal is finished: it stays on its goal for the rest of the episode, still occupies
 that cell (the other robot bumps into it), its actions are ignored and its rewards are 0. It remains in
-:attr:`agents` until the episode ends, because all agents end together.
+:attr:`agents` until the episode ends, because all agents end together; its ``infos[robot]["finished"]`` is
+``True`` from the step it arrives (``wrappers.JointEnv`` then reports its own episode as over, so the transfer
+methods' per-robot targets stop there, as its source task's episode does).
 
 **Team reward** (:meth:`GridWorldEnv.team_reward`): the sum of the robots' rewards. The optimal team return is
 20 (+10 each, no collision).
@@ -449,10 +455,10 @@ class GridWorldEnv(ParallelEnv):
             (r1, t1), (r2, t2) = targets.items()
             swap = t1 == pos[r2] and t2 == pos[r1]
             if t1 == t2 or swap:
-                # Two robots never share a cell: both stay. Only the doorway and swaps are collisions that
-                # cost something, so the robots interact where the paper says they do and nowhere else.
+                # Two robots never share a cell nor pass through each other: both stay. Only at the doorway
+                # does it cost something, so the robots interact where the paper says they do and nowhere else.
                 targets = {r1: pos[r1], r2: pos[r2]}
-                if swap or t1 in self._doorway_cells:
+                if t1 in self._doorway_cells or t2 in self._doorway_cells:
                     for robot in (r1, r2):
                         if not finished[robot]:
                             rewards[robot] = COLLISION_REWARD
@@ -482,7 +488,7 @@ class GridWorldEnv(ParallelEnv):
             for other in self._other[robot]:
                 obs[(3, *cells[self._pos[other]])] = 255
             observations[robot] = obs
-            infos[robot] = {"local_obs": obs[:3].copy()}
+            infos[robot] = {"local_obs": obs[:3].copy(), "finished": self._finished[robot]}
         return observations, infos
 
     def state(self) -> np.ndarray:

@@ -120,7 +120,9 @@ class DirectValueTransfer(RoutedTeam):
         target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones)
         chosen = self.chosen_agent_values(replay_data.observations, replay_data.actions)
         td_loss = LOSSES[self.loss](self.q_net.mix(chosen, replay_data.observations["state"]), target)
-        distillation = ((replay_data.expert_q_values - chosen) ** 2).sum(dim=1).mean()
+        # NaN marks an agent whose own episode was over (a robot on its goal): nothing to distil there.
+        known = ~th.isnan(replay_data.expert_q_values)
+        distillation = (((replay_data.expert_q_values.nan_to_num() - chosen) * known) ** 2).sum(dim=1).mean()
         self.logger.record_mean("train/distillation_loss", distillation.item())
         return self.alpha * distillation + (1 - self.alpha) * td_loss
 
