@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_nsr.envs.gridworld_v0 import MAPS, bfs_distances, parse_layout
-from zoo.similarity import CSV_COLUMNS, Row, largest, median_lines, similarity_table, write_csv
+from zoo.similarity import CSV_COLUMNS, Row, episode_lines, largest, median_lines, similarity_table, write_csv
 
 ENV = "GridWorldMap1-v0"
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,6 +61,15 @@ def test_one_step_distances_single_out_the_doorway_and_its_approach() -> None:
 def test_median_lines() -> None:
     rows = [Row("robot_1", 0, c, 1, d, dist) for c, (d, dist) in enumerate([(4.0, 0), (2.0, 2), (1.0, 1), (0.5, 3), (0.3, 6)])]
     assert median_lines(rows) == "robot_1: median D 2.00 within 2 steps of the doorway, 0.40 elsewhere"
+
+
+def test_episode_lines() -> None:
+    episode = {"paths": [[(3, 4), (2, 4), (5, 9)], [(3, 6), (4, 6), (4, 7)]],
+               "distances": np.array([[4.31, 4.57], [np.nan, 0.4]]), "routed": np.array([[False, False], [False, True]])}
+    assert episode_lines(episode).splitlines() == [
+        "step 0: cells (3,4), (3,6)  D 4.31, 4.57  acting team, team",
+        "step 1: cells (2,4), (4,6)  D -, 0.40  acting team, expert",
+    ]
 
 
 def test_command_writes_the_three_files(tmp_path: Path) -> None:

@@ -27,7 +27,7 @@
    team's action is the experts' own greedy action, so routing changes nothing: the experts' greedy path is
    drawn under the router in route mode with ``--tau``, solid where ``max_i D_i <= tau`` (the joint rule would
    route) and dashed where it would hand control to the team.
-4. Printed: the files written, per robot the 4 cells of largest ``D`` with their BFS distance to the (nearest)
+4. Printed: the files written (with ``--print-episode`` also the episode step by step), per robot the 4 cells of largest ``D`` with their BFS distance to the (nearest)
    doorway, and its median ``D`` within two steps of the doorway and elsewhere.
 
 ``--env PredatorPrey-v0``: the same NSR phase (experts with probability ``--delta``), then ``D`` of every
@@ -78,6 +78,7 @@ def get_parser() -> argparse.ArgumentParser:
     add("--tau", type=float, default=None, help="similarity threshold of the episode figure (default: the model's, else 1.0)")
     add("--out", default="docs/figures", help="folder of the figures and the CSV")
     add("--trained-agent", default=None, help="zip of an NSRVDN / NSRQMIX model: its NSR model and team")
+    add("--print-episode", action="store_true", help="also print the episode step by step: cells, D, who acted")
     return parser
 
 
@@ -262,6 +263,18 @@ def median_lines(rows: list[Row], near: int = 2) -> str:
 
 
 # ------------------------------------------------------------------------------------------------ episode
+def episode_lines(episode: dict[str, Any]) -> str:
+    """One line per step of :func:`greedy_episode`: each robot's cell where the step started, its ``D`` there
+    and whether its expert acted (``routed``) or the team."""
+    lines = []
+    for t, (distances, routed) in enumerate(zip(episode["distances"], episode["routed"])):
+        cells = ", ".join(f"({path[t][0]},{path[t][1]})" for path in episode["paths"])
+        d = ", ".join("-" if np.isnan(x) else f"{x:.2f}" for x in distances)
+        who = ", ".join("expert" if r else "team" for r in routed)
+        lines.append(f"step {t}: cells {cells}  D {d}  acting {who}")
+    return "\n".join(lines)
+
+
 def greedy_episode(env_id: str, tau: float | None, model=None, nsr_networks=None, seed: int = 0) -> dict[str, Any]:
     """
     One greedy episode under the router in route mode (joint rule).
@@ -494,6 +507,8 @@ def main(argv: list[str] | None = None) -> int:
     print(median_lines(rows))
     routed = episode["routed"]
     print(f"episode: {len(routed)} steps, routed fraction {routed.mean():.3f}, team return {episode['team_return']:g}")
+    if args.print_episode:
+        print(episode_lines(episode))
     for path in (csv_path, heatmap, trajectory):
         print(f"wrote {path}")
     return 0
