@@ -1,6 +1,8 @@
 """VDN and QMIX: mixers, TD target, executed actions, parameter sharing, SB3 semantics (save/load, vec envs,
 callbacks)."""
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,10 +11,12 @@ from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_nsr  # noqa: F401
 from sb3_nsr import QMIX, VDN
+from sb3_nsr.common.policies import AgentQNetworks
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.envs import gridworld_v0, predator_prey_v0
 from sb3_nsr.qmix.policies import QMixer
@@ -218,6 +222,60 @@ def test_four_envs(algo):
     assert model.num_timesteps == 400
     assert model.replay_buffer.size() == 100  # one row holds the 4 envs' transitions of one step
     assert len(model.ep_info_buffer) == 0 or "r" in model.ep_info_buffer[0]
+
+
+def agent_networks(share_parameters: bool, activation_fn: type[th.nn.Module] = th.nn.ReLU) -> AgentQNetworks:
+    """Two agents on 2x3 uint8 images, one with 3 actions and one with 5."""
+    space = gym.spaces.Box(0, 255, (2, 3), dtype=np.uint8)
+    return AgentQNetworks(space, np.array([3, 5]), FlattenExtractor, {}, [8, 8], activation_fn, share_parameters, True)
+
+
+@pytest.mark.parametrize("share_parameters", [True, False])
+def test_numpy_q_values_equal_the_torch_forward(share_parameters):
+    agents = agent_networks(share_parameters)
+    obs = np.random.default_rng(0).integers(0, 256, (16, 2, 2, 3), dtype=np.uint8)
+    assert agents.evaluates_with_numpy
+    with th.no_grad():
+        expected = agents(th.as_tensor(obs)).numpy()
+    q_values = agents.numpy_q_values(obs)
+    assert np.isneginf(q_values[:, 0, 3:]).all() and np.isfinite(q_values[:, 1]).all()
+    np.testing.assert_allclose(q_values, expected, rtol=1e-5, atol=1e-6)
+
+
+def test_numpy_q_values_follow_the_optimizer_and_each_copy_reads_its_own_weights():
+    agents = agent_networks(share_parameters=True)
+    obs = np.random.default_rng(1).integers(0, 256, (4, 2, 2, 3), dtype=np.uint8)
+    before = agents.numpy_q_values(obs)
+    target = copy.deepcopy(agents)
+    optimizer = th.optim.Adam(agents.parameters(), lr=0.1)
+    agents(th.as_tensor(obs))[:, 1].sum().backward()
+    optimizer.step()
+    with th.no_grad():
+        expected = agents(th.as_tensor(obs)).numpy()
+    np.testing.assert_allclose(agents.numpy_q_values(obs), expected, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(agents.numpy_q_values(obs)[:, 1], before[:, 1])
+    np.testing.assert_allclose(target.numpy_q_values(obs), before, rtol=1e-6)
+    target.load_state_dict(agents.state_dict())  # in place, as a hard target update
+    np.testing.assert_allclose(target.numpy_q_values(obs), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_only_relu_mlp_agents_act_through_numpy():
+    assert not agent_networks(share_parameters=True, activation_fn=th.nn.Tanh).evaluates_with_numpy
+    assert not VDN("CnnPolicy", "GridWorldMap1-v0", **SMALL).q_net.agents.evaluates_with_numpy
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_predict_acts_greedily_on_the_torch_q_values(algo):
+    model = algo("MlpPolicy", make_vec_env("PredatorPrey-v0", n_envs=1, seed=0), seed=0, **SMALL)
+    model.learn(300)
+    env = gym.make("PredatorPrey-v0")
+    observations = [env.reset(seed=seed)[0] for seed in range(10)]
+    batch = {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
+    with th.no_grad():
+        greedy = model.q_net(th.as_tensor(batch["obs"])).argmax(dim=2).numpy()
+    actions, _ = model.predict(batch, deterministic=True)
+    assert np.array_equal(actions, greedy)
+    assert np.array_equal(model.predict(observations[3], deterministic=True)[0], greedy[3])
 
 
 def test_invalid_inputs():

@@ -1,12 +1,14 @@
 """Training throughput of the team learners, beside SB3's DQN, with where the time goes.
 
-    python -m zoo.throughput [--steps 20000] [--compile]
+    python -m zoo.throughput [--steps 20000] [--rounds 3] [--compile]
 
 Markdown tables, one torch thread, one process (the ones in ``BENCHMARKS.md``):
 
 1. env steps per second, learning included, of VDN and QMIX on ``GridWorldMap1-v0`` and ``PredatorPrey-v0``
    beside SB3's ``DQN`` on the matching source task, all with the same network (MLP 64-64), batch size
-   (32), train frequency (every 4 steps) and optimizer (Adam, fused), measured in one run;
+   (32), train frequency (every 4 steps) and optimizer (Adam, fused), measured in one run: ``--rounds``
+   rounds of the three, one after another, so that a slow spell of a shared machine falls on all three of a
+   round; the table gives each learner's median and the median and range of the rounds' ratios;
 2. QMIX on ``PredatorPrey-v0`` at the reference implementation's sampling rate of 32 sampled transitions per
    env step (``train_freq=25, batch_size=800``), against the task's own random-action step rate, with the
    time split into acting, env, updates and the rest of SB3's loop;
@@ -88,22 +90,28 @@ def random_steps_per_second(env_id: str, n_steps: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of the VDN / QMIX / DQN measurements")
     parser.add_argument("--compile", action="store_true", help="also time one update with torch.compile of the loss")
     args = parser.parse_args()
     th.set_num_threads(1)
 
     common = dict(learning_starts=1_000, batch_size=32, train_freq=4, policy_kwargs=dict(net_arch=[64, 64]))
-    print(f"Training throughput, {args.steps} env steps each, 1 torch thread, n_envs=1 "
+    print(f"Training throughput, {args.steps} env steps each, {args.rounds} rounds, 1 torch thread, n_envs=1 "
           f"(MLP 64-64, batch 32, train_freq 4, learning_starts 1000)\n")
     print("| team task | VDN steps/s | QMIX steps/s | DQN steps/s (source task) | VDN / DQN | QMIX / DQN |")
     print("|---|---:|---:|---:|---:|---:|")
+    # The team policies default to Adam's fused kernel; DQN gets the same optimizer for a fair comparison.
+    dqn_kwargs = {**common, "policy_kwargs": {**common["policy_kwargs"], "optimizer_kwargs": {"fused": True}}}
     for team_id, source_id in PAIRS.items():
-        vdn, _ = train_and_time(VDN, team_id, args.steps, **common)
-        qmix, _ = train_and_time(QMIX, team_id, args.steps, **common)
-        # The team policies default to Adam's fused kernel; DQN gets the same optimizer for a fair comparison.
-        dqn_kwargs = {**common, "policy_kwargs": {**common["policy_kwargs"], "optimizer_kwargs": {"fused": True}}}
-        dqn, _ = train_and_time(DQN, source_id, args.steps, **dqn_kwargs)
-        print(f"| `{team_id}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{source_id}`) | {vdn / dqn:.2f} | {qmix / dqn:.2f} |")
+        rates = defaultdict(list)
+        for _ in range(args.rounds):
+            rates["VDN"].append(train_and_time(VDN, team_id, args.steps, **common)[0])
+            rates["QMIX"].append(train_and_time(QMIX, team_id, args.steps, **common)[0])
+            rates["DQN"].append(train_and_time(DQN, source_id, args.steps, **dqn_kwargs)[0])
+        vdn, qmix, dqn = (float(np.median(rates[name])) for name in ("VDN", "QMIX", "DQN"))
+        ratios = {name: np.divide(rates[name], rates["DQN"]) for name in ("VDN", "QMIX")}
+        spread = {name: f"{np.median(r):.2f} ({r.min():.2f}-{r.max():.2f})" for name, r in ratios.items()}
+        print(f"| `{team_id}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{source_id}`) | {spread['VDN']} | {spread['QMIX']} |")
 
     env_id = "PredatorPrey-v0"
     random_rate = random_steps_per_second(env_id, args.steps)

@@ -25,15 +25,20 @@ class NumpyNetwork:
         ``<prefix>features_extractor.linear.<i>`` (a SmallCNN, optional), then ``<prefix>q_net.<i>`` or
         ``<prefix><i>`` (the linear layers)
     :param normalize_images: divide observations by 255 (what SB3 does for ``uint8`` image spaces)
+    :param copy: copy the weights (a snapshot), or read them in place, so that the network follows later
+        in-place updates of the tensors (an optimizer's steps, ``load_state_dict``); in place needs CPU tensors
     """
 
-    def __init__(self, weights: dict[str, th.Tensor], prefix: str, normalize_images: bool) -> None:
+    def __init__(self, weights: dict[str, th.Tensor], prefix: str, normalize_images: bool, copy: bool = True) -> None:
         p = re.escape(prefix)
         self.scale = 255.0 if normalize_images else 1.0
         self.convs = [(w.detach().cpu(), b.detach().cpu()) for w, b in _layers(weights, rf"{p}features_extractor\.cnn\.(\d+)\.weight")]
         linears = _layers(weights, rf"{p}features_extractor\.linear\.(\d+)\.weight")
         linears += _layers(weights, rf"{p}q_net\.(\d+)\.weight") or _layers(weights, rf"{p}(\d+)\.weight")
-        self.linears = [(w.detach().cpu().numpy().T.copy(), b.detach().cpu().numpy().copy()) for w, b in linears]
+        if copy:
+            self.linears = [(w.detach().cpu().numpy().T.copy(), b.detach().cpu().numpy().copy()) for w, b in linears]
+        else:
+            self.linears = [(w.detach().numpy().T, b.detach().numpy()) for w, b in linears]
         if not self.linears:
             raise ValueError(f"no network under the prefix {prefix!r} (keys: {sorted(weights)[:6]} ...)")
 

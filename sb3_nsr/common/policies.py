@@ -19,6 +19,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Flatten
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_nsr.common.numpy_networks import NumpyNetwork
 from sb3_nsr.common.torch_layers import SmallCNN
 
 
@@ -52,6 +53,9 @@ class AgentQNetworks(nn.Module):
 
     Agents with fewer actions than the largest action set get ``-inf`` on the actions they do not have,
     so a greedy choice never picks them.
+
+    MLP agents (flattened observations, ReLU) on the CPU can also be evaluated with numpy, reading the live
+    weights in place (:meth:`numpy_q_values`): what acting does, one joint observation per env step.
 
     :param observation_space: one agent's observation space
     :param action_nvec: number of actions of each agent
@@ -93,6 +97,8 @@ class AgentQNetworks(nn.Module):
         self.register_buffer("agent_ids", th.eye(self.n_agents), persistent=False)
         missing = th.arange(self.n_actions)[None, :] >= th.as_tensor(action_nvec)[:, None]
         self.register_buffer("missing_actions", missing if missing.any() else None, persistent=False)
+        self._is_relu_mlp = activation_fn is nn.ReLU and all(isinstance(e, FlattenExtractor) for e in self.extractors)
+        self._numpy_heads: list[NumpyNetwork] | None = None
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         """
@@ -111,6 +117,44 @@ class AgentQNetworks(nn.Module):
         if self.missing_actions is not None:
             q_values = q_values.masked_fill(self.missing_actions, -th.inf)
         return q_values
+
+    @property
+    def evaluates_with_numpy(self) -> bool:
+        """Whether :meth:`numpy_q_values` can stand in for :meth:`forward` (MLP agents with ReLU, on the CPU)."""
+        return self._is_relu_mlp and self.agent_ids.device.type == "cpu"
+
+    def numpy_q_values(self, obs: np.ndarray) -> np.ndarray:
+        """
+        :meth:`forward` evaluated with numpy. For one observation a torch forward costs tens of microseconds of
+        dispatch, the same products in numpy a few (:mod:`sb3_nsr.common.numpy_networks`). The weights are read
+        in place, so every optimizer step shows at once; only where :attr:`evaluates_with_numpy`.
+
+        :param obs: the agents' observations, shape (batch, n_agents, *agent_obs_shape)
+        :return: q-values, shape (batch, n_agents, n_actions)
+        """
+        if self._numpy_heads is None:
+            self._numpy_heads = [NumpyNetwork(head.state_dict(), "", normalize_images=False, copy=False) for head in self.heads]
+        batch_size = len(obs)
+        features = np.asarray(obs, dtype=np.float32).reshape(batch_size, self.n_agents, -1) / self.scale
+        if self.share_parameters:
+            inputs = np.empty((batch_size, self.n_agents, features.shape[2] + self.n_agents), dtype=np.float32)
+            inputs[:, :, : features.shape[2]] = features
+            inputs[:, :, features.shape[2] :] = np.eye(self.n_agents, dtype=np.float32)
+            q_values = self._numpy_heads[0](inputs.reshape(batch_size * self.n_agents, -1)).reshape(batch_size, self.n_agents, -1)
+        else:
+            q_values = np.stack([head(features[:, i]) for i, head in enumerate(self._numpy_heads)], axis=1)
+        if self.missing_actions is not None:
+            q_values[:, self.missing_actions.numpy()] = -np.inf
+        return q_values
+
+    def _apply(self, fn, recurse=True):
+        # Moving or casting the module gives it new tensors: the numpy heads would read the old ones.
+        self._numpy_heads = None
+        return super()._apply(fn, recurse)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # A copy (the target network is a deep copy) must read its own weights, not the original's.
+        return {**super().__getstate__(), "_numpy_heads": None}
 
 
 class TeamQNetwork(nn.Module):
@@ -238,6 +282,26 @@ class TeamQPolicy(BasePolicy):
             key: th.as_tensor(np.asarray(observation[key]), device=device).reshape(-1, *space.shape)
             for key, space in self.observation_space.spaces.items()
         }, vectorized
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``; MLP agents on the CPU act through numpy (:meth:`AgentQNetworks.numpy_q_values`)."""
+        agents = self.q_net.agents
+        if not agents.evaluates_with_numpy:
+            return super().predict(observation, state, episode_start, deterministic)
+        self.set_training_mode(False)
+        if not isinstance(observation, dict):
+            raise ValueError(f"Team policies take the joint adapter's Dict observation, got {type(observation).__name__}")
+        obs = np.asarray(observation["obs"])
+        obs_space = self.observation_space["obs"]
+        vectorized = is_vectorized_observation(obs, obs_space)
+        actions = agents.numpy_q_values(obs.reshape(-1, *obs_space.shape)).argmax(axis=2)
+        return (actions if vectorized else actions[0]), state
 
     def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
