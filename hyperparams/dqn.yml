@@ -124,7 +124,8 @@ PredatorPreySingle-v0:
   exploration_fraction: 0.5
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-# One ghost against the shipped DQN Pac-Man, on the flattened image like Pac-Man's own entry.
+# One ghost against the shipped DQN Pac-Man, on the flattened image like Pac-Man's own entry. Random starts:
+# from the layout's first G only, the expert learned a route, and never caught Pac-Man from ghost_1's start.
 PacManSingleGhost-v0:
   n_envs: 4
   n_timesteps: 150000
@@ -138,3 +139,5 @@ PacManSingleGhost-v0:
   target_update_interval: 1000
   exploration_fraction: 0.2
   policy_kwargs: "dict(net_arch=[256, 256])"
+  env_kwargs:
+    random_starts: true

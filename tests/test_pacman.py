@@ -127,6 +127,40 @@ def test_ghost_starts_option():
     assert [env.maze.cells[g] for g in env._ghosts] == [(7, 1), (7, 17), (7, 1)]
 
 
+@pytest.mark.parametrize("num_ghosts", [1, 2])
+def test_parallel_seed_with_random_starts(num_ghosts):
+    parallel_seed_test(lambda: pacman_v0.parallel_env(num_ghosts=num_ghosts, pacman_policy="scripted", random_starts=True))
+
+
+def test_random_starts_cover_the_floor_but_pacman_s_cell():
+    env = pacman_v0.parallel_env(num_ghosts=2, random_starts=True)
+    starts = []
+    for seed in range(2000):
+        obs, _ = env.reset(seed=seed)
+        starts += [env.maze.cells[g] for g in env._ghosts]
+        assert where(obs["ghost_0"][3]) == [list(env.maze.cells[env._ghosts[0]])]
+    n_floor = len(env.maze.cells)
+    assert (9, 9) not in starts
+    assert len(set(starts)) == n_floor - 1  # 4,000 draws over 123 cells miss one with odds of about 1e-12
+    env.reset(seed=3)
+    first = list(env._ghosts)
+    env.reset(seed=3)
+    assert env._ghosts == first
+    env.reset(seed=3, options={"ghosts": [(7, 1), (1, 1)]})
+    assert [env.maze.cells[g] for g in env._ghosts] == [(7, 1), (1, 1)]
+
+
+def test_random_starts_option_for_one_episode():
+    env = pacman_v0.parallel_env(num_ghosts=1)
+    drawn = set()
+    for seed in range(20):
+        env.reset(seed=seed, options={"random_starts": True})
+        drawn.add(env._ghosts[0])
+        env.reset(seed=seed)
+        assert env.maze.cells[env._ghosts[0]] == (7, 1)
+    assert len(drawn) > 10
+
+
 # ------------------------------------------------------------------------------------------------ rewards
 
 

@@ -84,7 +84,7 @@ def by_team_ghost_start(policy: Policy, n_episodes: int, seed: int = 0) -> dict[
     """
     A ghost policy in the ghost's source task, started from each ghost's start in ``PacMan-v0``.
 
-    Both ghosts of the team share one expert, trained from the layout's first ``G``; the source task with
+    Both ghosts of the team share one expert, trained from random starts; the source task with
     ``ghost_starts=(i,)`` is the same world seen from ghost ``i``'s start.
     """
     team = gym.make("PacMan-v0").unwrapped.parallel_env

@@ -79,7 +79,15 @@ Situations for tests (``reset(options=...)``)
 ``options`` may hold ``"pacman": (row, col)``, ``"ghosts": [(row, col), ...]`` (one per ghost, in
 ``possible_agents`` order) and ``"pellets"``: an iterable of ``(row, col)`` floor cells, or a boolean ``(H, W)``
 array, that replaces the layout's pellets (a pellet under Pac-Man is eaten at once; with no pellets at all
-the scripted Pac-Man only flees). Unknown keys are ignored. Bad cells raise ``ValueError``.
+the scripted Pac-Man only flees). ``"random_starts": True`` starts the ghosts as ``random_starts`` does, for
+this episode only. Unknown keys are ignored. Bad cells raise ``ValueError``.
+
+Random starts
+-------------
+With ``random_starts`` each ghost starts on a floor cell drawn uniformly (seeded) from all but Pac-Man's,
+independently of the others; ``"ghosts"`` in ``options`` still wins. The ghost expert is trained so
+(``hyperparams/dqn.yml``): from the layout's first ``G`` only, it learned a route rather than a chase, and it
+never caught Pac-Man from the second ghost's start (BENCHMARKS.md).
 
 Parameters: see :class:`PacManEnv`. Step limit: ``max_steps = 100`` by default. Measured on ``"maze1"``
 with the default scripted Pac-Man (1000 seeded episodes; "chasing" = every ghost steps along a shortest path
@@ -211,6 +219,8 @@ class PacManEnv(ParallelEnv):
     :param ghost_starts: for each ghost, the index of its start among the layout's ``G`` cells (reading order);
         default ``0, 1, ...`` (wrapping). ``num_ghosts=1, ghost_starts=(1,)`` is the source task of the second
         ghost of the team, seen from its own start.
+    :param random_starts: start each ghost on a uniformly drawn floor cell other than Pac-Man's instead of
+        its ``G`` (see the module docstring)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"ansi"``
     """
 
@@ -234,6 +244,7 @@ class PacManEnv(ParallelEnv):
         flee_radius: int = 2,
         pacman_epsilon: float = 0.1,
         ghost_starts: Sequence[int] | None = None,
+        random_starts: bool = False,
         render_mode: str | None = None,
     ) -> None:
         if layout is None:
@@ -280,6 +291,7 @@ class PacManEnv(ParallelEnv):
             )
         self.ghost_starts = tuple(ghost_starts)
         self._ghost_start = [m.ghost_start_cells[k] for k in ghost_starts]
+        self.random_starts = bool(random_starts)
         # Template of the shared channels (walls, pellets, Pac-Man) plus the two ghost channels; per step a
         # ghost's observation is a copy of it with a few pixels set.
         self._frame = np.zeros((5, h, w), dtype=np.uint8)
@@ -441,6 +453,10 @@ class PacManEnv(ParallelEnv):
             if len(ghosts) != self.num_ghosts:
                 raise ValueError(f"options['ghosts'] needs {self.num_ghosts} (row, col) cells, got {len(ghosts)}")
             self._ghosts = [self._cell(p, f"options['ghosts'][{i}]") for i, p in enumerate(ghosts)]
+        elif options.get("random_starts", self.random_starts):
+            # Every floor cell but Pac-Man's: draw among n - 1 and skip over his.
+            draws = self.np_random.integers(self._n_cells - 1, size=self.num_ghosts)
+            self._ghosts = [int(c) + (c >= self._pac) for c in draws]
         else:
             self._ghosts = list(self._ghost_start)
         if "pellets" in options:

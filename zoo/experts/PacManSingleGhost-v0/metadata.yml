@@ -9,6 +9,8 @@ trained_against: the shipped DQN Pac-Man (PacManPlayer-v0)
 hyperparameters:
   batch_size: 64
   buffer_size: 100000
+  env_kwargs:
+    random_starts: true
   exploration_fraction: 0.2
   gamma: 0.95
   learning_rate: 0.0005
@@ -21,14 +23,14 @@ hyperparameters:
   train_freq: 1
 observation_space: Box(0, 255, (4, 13, 19), uint8)
 action_space: Discrete(5)
-train_seconds: 585.8
+train_seconds: 349.1
 evaluation:
   episodes: 200
   success_rate: 1.0
-  mean_return: -24.88
-  std_return: 1.9482299658921174
-  mean_length: 35.88
-  std_length: 1.9482299658921172
+  mean_return: -31.225
+  std_return: 2.122351290432383
+  mean_length: 42.225
+  std_length: 2.122351290432383
 versions:
   python: 3.11.7
   stable_baselines3: 2.9.2
