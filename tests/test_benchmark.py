@@ -52,6 +52,26 @@ def test_experiment_table_by_hand():
     assert rows["nsr_vdn"][3] == "0.00 +- 0.00"
     assert rows["vdn"][2] == "-8.00"  # the jump start: the mean at 15% of the budget (1,200 -> the 2,000 point)
 
+    # A variant folder's table with the main suite's best final return (here -2) as the 100%: threshold -2.8.
+    lines = benchmark.experiment_table(Experiment("x", "Figure 0", "GridWorldMap1-v0", 8_000, 1), {"dvft_vdn": table["dvft_vdn"]},
+                                       floor=-10.0, experts=-3.0, best=(-2.0, " of `main`"))
+    assert lines[0].startswith("A random team's mean return -10.00, the best final return of `main` -2.00, so the 90% "
+                               "threshold is -2.80.")
+    assert lines[4].split(" | ")[4] == ">= 7,500 (1/2)"
+
+
+def test_threshold_from_another_folder(tmp_path):
+    experiment = Experiment("x", "Figure 0", "GridWorldMap1-v0", 3_000, 1, {"vdn": ("vdn", {}), "nsr_vdn": ("nsr_vdn", {})})
+    for folder, label, returns in (("main", "vdn", [-10, -4, -2]), ("variant", "nsr_vdn", [-10, -1, 0])):
+        run = tmp_path / folder / "runs" / "x" / label / "seed_0"
+        run.mkdir(parents=True)
+        np.savez(run / "evaluations.npz", timesteps=np.array([1_000, 2_000, 3_000]), results=np.array(returns, float)[:, None])
+        result = {"experiment": "x", "algo": label, "env": "GridWorldMap1-v0", "steps": 3_000, "seconds": 1.0, "steps_per_second": 1.0}
+        (run / "result.json").write_text(json.dumps(result))
+    report = benchmark.report("test", (experiment,), tmp_path / "variant", threshold_from=tmp_path / "main").read_text()
+    assert f"the best final return of `{tmp_path / 'main'}` -5.33, so the 90% threshold is " in report
+    assert "| nsr_vdn | 1 |" in report and "| vdn | 1 |" not in report  # the main folder's runs set the bar, not the rows
+
 
 def test_plot_of_a_partial_experiment(tmp_path):
     # --report-only while the suite runs: one family has finished runs, the other none yet.

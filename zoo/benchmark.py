@@ -2,6 +2,7 @@
 
     python -m zoo.benchmark --suite paper [--seeds 5] [--budget small|full] [--workers 2] [--out DIR]
                             [--only grid_map1 ...] [--algos nsr_vdn ...] [-params k:v ...] [--report-only]
+                            [--threshold-from benchmarks/paper_full]
 
 Each experiment trains every algorithm on one task, each seed in its own process (``--workers`` at a time),
 from the algorithm's shipped entry of ``hyperparams/<algo>.yml``. The total steps include the NSR phase and
@@ -20,7 +21,8 @@ records its wall time in ``DIR/invocations/`` as it goes. The report holds:
 * training steps per second, per run, and the suite's wall time.
 
 ``-params`` overrides hyperparameters of every run that takes them (``nsr_bootstrap:executed`` reaches the
-NSR learners only); give such a variant its own ``--out``.
+NSR learners only); give such a variant its own ``--out``, and ``--threshold-from`` the main suite's folder:
+its best final returns then set the variant's thresholds, so that the steps to 90% compare across the folders.
 
 ``--budget small`` runs the same pipeline with tiny budgets, to check it end to end; its numbers mean nothing.
 """
@@ -251,17 +253,20 @@ def format_ratio(baseline: tuple[float, bool], transfer: tuple[float, bool]) -> 
     return f"{bound}{theirs / mine:.2f}"
 
 
-def experiment_table(experiment: Experiment, curves: dict[str, Curves], floor: float, experts: float) -> list[str]:
+def experiment_table(
+    experiment: Experiment, curves: dict[str, Curves], floor: float, experts: float, best: tuple[float, str] | None = None
+) -> list[str]:
     """
     :param floor: a random team's mean return, the 0% of the threshold (the best final return is 100%)
     :param experts: the experts' mean return when they act alone (every step routed)
+    :param best: the 100% of the threshold and where it comes from; by default the best final return in ``curves``
     """
-    best = max(float(c.final.mean()) for c in curves.values())
+    best, source = best or (max(float(c.final.mean()) for c in curves.values()), "")
     threshold = floor + 0.9 * (best - floor)
     steps = {label: steps_to_threshold(c, threshold) for label, c in curves.items()}
     budget = {label: int(c.results[0]["steps"]) for label, c in curves.items()}
     lines = [
-        f"A random team's mean return {floor:.2f}, the best final return {best:.2f}, so the 90% threshold is "
+        f"A random team's mean return {floor:.2f}, the best final return{source} {best:.2f}, so the 90% threshold is "
         f"{threshold:.2f}. The experts alone (every step routed): {experts:.2f}. Steps to 90%: the mean over seeds "
         "of each seed's first evaluation at or above it (a seed that never got there counts as the budget, marked "
         ">=), with the number of seeds that got there.", "",
@@ -363,8 +368,9 @@ def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
     return lines
 
 
-def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
-    """Tables and figures of whatever runs have finished; returns the path of ``report.md``."""
+def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold_from: Path | None = None) -> Path:
+    """Tables and figures of whatever runs have finished; returns the path of ``report.md``. With ``threshold_from``,
+    each experiment's best final return, the 100% of its threshold, is that folder's where it has the experiment."""
     (out / "figures").mkdir(parents=True, exist_ok=True)
     lines = [f"# Suite `{suite}`", ""]
     for experiment in experiments:
@@ -375,7 +381,9 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path) -> Path:
         linear_range = max(abs(floor), *(abs(float(c.final.mean())) for c in curves.values() if c.final.mean() > floor), 1.0)
         figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range, experts)
         lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]
-        lines += experiment_table(experiment, curves, floor, experts)
+        reference = experiment_curves(threshold_from, experiment) if threshold_from else {}
+        best = (max(float(c.final.mean()) for c in reference.values()), f" of `{threshold_from}`") if reference else None
+        lines += experiment_table(experiment, curves, floor, experts, best)
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
     lines += ["", "## Time", ""] + time_table(out, experiments)
@@ -397,6 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--algos", nargs="+", choices=ALL_ALGOS, default=None, help="run only these algorithms")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
     parser.add_argument("--report-only", action="store_true", help="tables and figures of the finished runs")
+    parser.add_argument("--threshold-from", type=Path, default=None, help="the folder whose best final returns set the thresholds")
     args = parser.parse_args(argv)
 
     experiments = SUITES[args.suite]
@@ -410,7 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.report_only:
         log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
         run_suite(plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos), args.workers, log)
-    path = report(args.suite, SUITES[args.suite], out)
+    path = report(args.suite, SUITES[args.suite], out, args.threshold_from)
     print(path.read_text())
     return 0
 
