@@ -409,3 +409,15 @@ def test_steps_to_solve_writes_and_resumes(tmp_path, capsys):
     assert int(rows[0]["steps"]) <= 1500 + 4 and (tmp_path / "s.png").is_file()
     steps_to_solve.main(argv)
     assert "0 runs to go (1 already in" in capsys.readouterr().out
+
+
+def test_update_flops_counts_the_update_by_hand():
+    from zoo.throughput import update_flops
+
+    # Shared agent network 19-8-5 (16 observation floats and a 3-agent one-hot); 3 agents x batch 10 = 30 rows.
+    model = VDN("MlpPolicy", "PredatorPrey-v0", learning_starts=20, batch_size=10, policy_kwargs=dict(net_arch=[8]))
+    model.learn(30)
+    rows, first, last = 30, 19 * 8, 8 * 5
+    forward = 3 * (first + last)  # online on o, online (double Q) and target on o'
+    backward = 2 * last + first  # no gradient for the observations themselves
+    assert update_flops(model) == 2 * rows * (forward + backward)

@@ -11,7 +11,8 @@ Markdown tables, one torch thread, one process (the ones in ``BENCHMARKS.md``):
    round; the table gives each learner's median and the median and range of the rounds' ratios;
 2. QMIX on ``PredatorPrey-v0`` at the reference implementation's sampling rate of 32 sampled transitions per
    env step (``train_freq=25, batch_size=800``), against the task's own random-action step rate, with the
-   time split into acting, env, updates and the rest of SB3's loop;
+   time split into acting, env, updates and the rest of SB3's loop, and the same loop without updates
+   (``gradient_steps=0``); what that leaves for the updates, against this core's matrix-product rate;
 3. with ``--compile``: the milliseconds of one VDN and QMIX update with the loss eager and through
    ``torch.compile`` (Inductor's C++ backend; needs a C++ compiler).
 """
@@ -28,6 +29,9 @@ import numpy as np
 import torch as th
 from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
+from torch.utils.flop_counter import FlopCounterMode
+
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_nsr import QMIX, VDN
 
@@ -48,8 +52,8 @@ def timed(totals: dict[str, float], key: str, method):
     return wrapper
 
 
-def train_and_time(algo, env_id: str, n_steps: int, **kwargs) -> tuple[float, dict[str, float]]:
-    """Steps per second of ``algo`` learning ``n_steps`` on ``env_id``, and the seconds spent per part."""
+def train_and_time(algo, env_id: str, n_steps: int, **kwargs) -> tuple[float, dict[str, float], BaseAlgorithm]:
+    """Steps per second of ``algo`` learning ``n_steps`` on ``env_id``, the seconds spent per part, and the model."""
     totals: dict[str, float] = defaultdict(float)
     model = algo("MlpPolicy", make_vec_env(env_id, n_envs=1, seed=0), seed=0, **kwargs)
     model.train = timed(totals, "updates", model.train)
@@ -58,7 +62,27 @@ def train_and_time(algo, env_id: str, n_steps: int, **kwargs) -> tuple[float, di
     start = time.perf_counter()
     model.learn(n_steps)
     totals["total"] = time.perf_counter() - start
-    return n_steps / totals["total"], dict(totals)
+    return n_steps / totals["total"], dict(totals), model
+
+
+def update_flops(model: BaseAlgorithm) -> int:
+    """Floating-point operations of the matrix products in one gradient step of ``model``, forward and backward."""
+    with FlopCounterMode(display=False) as counter:
+        model.compute_loss(model.replay_buffer.sample(model.batch_size)).backward()
+    model.policy.optimizer.zero_grad()
+    return counter.get_total_flops()
+
+
+def matmul_gflops(rows: int, inner: int, cols: int, n_products: int = 200) -> float:
+    """This core's rate on one float32 product of a (rows, inner) by an (inner, cols) matrix, best of 5 timings."""
+    left, right = th.randn(rows, inner), th.randn(inner, cols)
+    best = float("inf")
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(n_products):
+            th.mm(left, right)
+        best = min(best, (time.perf_counter() - start) / n_products)
+    return 2 * rows * inner * cols / best / 1e9
 
 
 def update_milliseconds(algo, env_id: str, compiled: bool, n_updates: int = 300, **kwargs) -> float:
@@ -113,19 +137,42 @@ def main() -> None:
         spread = {name: f"{np.median(r):.2f} ({r.min():.2f}-{r.max():.2f})" for name, r in ratios.items()}
         print(f"| `{team_id}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{source_id}`) | {spread['VDN']} | {spread['QMIX']} |")
 
+    # At the reference's sampling rate, against the task's random-action rate and against the same loop with
+    # gradient_steps=0, which acts greedily (after learning_starts) but never updates: what that loop costs is
+    # what no update, however fast, can win back. Rounds again, for the machine's slow spells.
     env_id = "PredatorPrey-v0"
-    random_rate = random_steps_per_second(env_id, args.steps)
-    rate, parts = train_and_time(
-        QMIX, env_id, args.steps, learning_starts=1_000, batch_size=800, train_freq=25,
-        policy_kwargs=dict(net_arch=[64, 64]),
-    )
-    rest = parts["total"] - parts["updates"] - parts["acting"] - parts["env"]
-    print(f"\nQMIX on `{env_id}` at 32 sampled transitions per env step (train_freq 25, batch 800):\n")
-    print("| random-action env steps/s | QMIX training steps/s | ratio | acting | env | updates | rest of SB3's loop |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
-    share = {key: 100 * parts[key] / parts["total"] for key in ("acting", "env", "updates")}
-    print(f"| {random_rate:,.0f} | {rate:,.0f} | {rate / random_rate:.2f} | {share['acting']:.0f}% | "
-          f"{share['env']:.0f}% | {share['updates']:.0f}% | {100 * rest / parts['total']:.0f}% |")
+    reference = dict(learning_starts=1_000, batch_size=800, train_freq=25, policy_kwargs=dict(net_arch=[64, 64]))
+    measured = defaultdict(list)
+    for _ in range(args.rounds):
+        measured["random"].append(random_steps_per_second(env_id, args.steps))
+        rate, parts, model = train_and_time(QMIX, env_id, args.steps, **reference)
+        measured["training"].append(rate)
+        for key in ("acting", "env", "updates"):
+            measured[key].append(parts[key] / parts["total"])
+        measured["rest"].append(1 - sum(measured[key][-1] for key in ("acting", "env", "updates")))
+        measured["no updates"].append(train_and_time(QMIX, env_id, args.steps, **{**reference, "gradient_steps": 0})[0])
+    median = {key: float(np.median(values)) for key, values in measured.items()}
+    ratio = {key: np.divide(measured[key], measured["random"]) for key in ("training", "no updates")}
+    spread = {key: f"{np.median(r):.2f} ({r.min():.2f}-{r.max():.2f})" for key, r in ratio.items()}
+    print(f"\nQMIX on `{env_id}` at 32 sampled transitions per env step (train_freq 25, batch 800), {args.rounds} rounds:\n")
+    print("| random-action env steps/s | QMIX training steps/s | ratio | acting | env | updates | rest of SB3's loop "
+          "| without updates, steps/s | ratio |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    shares = " | ".join(f"{100 * median[key]:.0f}%" for key in ("acting", "env", "updates", "rest"))
+    print(f"| {median['random']:,.0f} | {median['training']:,.0f} | {spread['training']} | {shares} | "
+          f"{median['no updates']:,.0f} | {spread['no updates']} |")
+
+    budget_us = 2e6 / np.asarray(measured["random"])  # a step's time at 0.5x the random-action rate
+    loop_us = 1e6 / np.asarray(measured["no updates"])
+    left_ms = float(np.median(budget_us - loop_us)) * reference["train_freq"] / 1e3
+    flops = update_flops(model)
+    rows, width = reference["batch_size"] * model.action_space.nvec.size, reference["policy_kwargs"]["net_arch"][0]
+    needed = f"{flops / left_ms / 1e6:,.0f} GFLOP/s" if left_ms > 0 else "less than no time"
+    print(f"\nAt 0.5x the random-action rate a step may take {np.median(budget_us):.0f} us; the loop without updates "
+          f"takes {np.median(loop_us):.0f} us (medians). That leaves {left_ms:.2f} ms (median of the rounds) for each "
+          f"update of {reference['batch_size']} transitions. Its matrix products ({flops / 1e6:.0f} MFLOP, counted by "
+          f"torch) would need {needed}; this core does {matmul_gflops(rows, width, width):.0f} GFLOP/s on the "
+          f"update's largest product ({rows} x {width} by {width} x {width}, float32).")
 
     if args.compile:
         print("\nMilliseconds per update (batch 32), the loss eager or through `torch.compile`:\n")
