@@ -28,10 +28,9 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import DQN
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from torch.utils.flop_counter import FlopCounterMode
-
-from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_nsr import QMIX, VDN
 
@@ -167,11 +166,11 @@ def main() -> None:
     left_ms = float(np.median(budget_us - loop_us)) * reference["train_freq"] / 1e3
     flops = update_flops(model)
     rows, width = reference["batch_size"] * model.action_space.nvec.size, reference["policy_kwargs"]["net_arch"][0]
-    needed = f"{flops / left_ms / 1e6:,.0f} GFLOP/s" if left_ms > 0 else "less than no time"
+    needed = f"would need {flops / left_ms / 1e6:,.0f} GFLOP/s" if left_ms > 0 else "have no time left at all"
     print(f"\nAt 0.5x the random-action rate a step may take {np.median(budget_us):.0f} us; the loop without updates "
           f"takes {np.median(loop_us):.0f} us (medians). That leaves {left_ms:.2f} ms (median of the rounds) for each "
           f"update of {reference['batch_size']} transitions. Its matrix products ({flops / 1e6:.0f} MFLOP, counted by "
-          f"torch) would need {needed}; this core does {matmul_gflops(rows, width, width):.0f} GFLOP/s on the "
+          f"torch) {needed}; this core does {matmul_gflops(rows, width, width):.0f} GFLOP/s on the "
           f"update's largest product ({rows} x {width} by {width} x {width}, float32).")
 
     if args.compile:
