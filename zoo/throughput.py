@@ -84,6 +84,11 @@ def matmul_gflops(rows: int, inner: int, cols: int, n_products: int = 200) -> fl
     return 2 * rows * inner * cols / best / 1e9
 
 
+def median_and_range(ratios: np.ndarray) -> str:
+    """The rounds' ratios as ``median (lowest-highest)``."""
+    return f"{np.median(ratios):.2f} ({ratios.min():.2f}-{ratios.max():.2f})"
+
+
 def update_milliseconds(algo, env_id: str, compiled: bool, n_updates: int = 300, **kwargs) -> float:
     """
     Milliseconds per gradient step of ``algo`` on ``env_id`` after 2,000 steps of learning, with its loss
@@ -133,7 +138,7 @@ def main() -> None:
             rates["DQN"].append(train_and_time(DQN, source_id, args.steps, **dqn_kwargs)[0])
         vdn, qmix, dqn = (float(np.median(rates[name])) for name in ("VDN", "QMIX", "DQN"))
         ratios = {name: np.divide(rates[name], rates["DQN"]) for name in ("VDN", "QMIX")}
-        spread = {name: f"{np.median(r):.2f} ({r.min():.2f}-{r.max():.2f})" for name, r in ratios.items()}
+        spread = {name: median_and_range(r) for name, r in ratios.items()}
         print(f"| `{team_id}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{source_id}`) | {spread['VDN']} | {spread['QMIX']} |")
 
     # At the reference's sampling rate, against the task's random-action rate and against the same loop with
@@ -152,7 +157,7 @@ def main() -> None:
         measured["no updates"].append(train_and_time(QMIX, env_id, args.steps, **{**reference, "gradient_steps": 0})[0])
     median = {key: float(np.median(values)) for key, values in measured.items()}
     ratio = {key: np.divide(measured[key], measured["random"]) for key in ("training", "no updates")}
-    spread = {key: f"{np.median(r):.2f} ({r.min():.2f}-{r.max():.2f})" for key, r in ratio.items()}
+    spread = {key: median_and_range(r) for key, r in ratio.items()}
     print(f"\nQMIX on `{env_id}` at 32 sampled transitions per env step (train_freq 25, batch 800), {args.rounds} rounds:\n")
     print("| random-action env steps/s | QMIX training steps/s | ratio | acting | env | updates | rest of SB3's loop "
           "| without updates, steps/s | ratio |")
