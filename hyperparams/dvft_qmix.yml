@@ -3,7 +3,7 @@
 # env_wrapper, env_kwargs, and any constructor argument; lin_<x> is a linear schedule from x to 0.
 # Numbers in exponent form need a dot for yaml (1.0e-3, not 1e-3).
 # The team learner's hyperparameters are those of hyperparams/qmix.yml for the same id. The env runs under
-# wrappers.NSRRouter (env_wrapper), which loads the env's shipped experts itself (zoo/experts).
+# sb3_nsr.transfer.expert_router (env_wrapper): the router with the experts of the task (sb3_nsr/pretrained).
 # DVFT: pretrain_steps (env steps of the expert-driven pre-training, counted in n_timesteps), alpha (weight
 # of the distillation term), pretrain_epsilon (random actions of the experts). Placeholders, to be tuned:
 # see BENCHMARKS.md.
@@ -20,7 +20,7 @@ default:
   target_update_interval: 1000
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64, 64])"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   pretrain_steps: 10000
   alpha: 0.5
   pretrain_epsilon: 0.1
@@ -38,7 +38,7 @@ GridWorldMap1-v0:
   target_update_interval: 500
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64], share_parameters=False)"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   pretrain_steps: 10000
   alpha: 0.5
   pretrain_epsilon: 0.1
@@ -56,7 +56,7 @@ GridWorldMap2-v0:
   target_update_interval: 500
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64], share_parameters=False)"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   pretrain_steps: 10000
   alpha: 0.5
   pretrain_epsilon: 0.1
@@ -75,7 +75,7 @@ PredatorPrey-v0:
   target_update_interval: 250
   exploration_fraction: 0.5
   policy_kwargs: "dict(net_arch=[64, 64])"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   pretrain_steps: 10000
   alpha: 0.5
   pretrain_epsilon: 0.1
@@ -93,7 +93,7 @@ PacMan-v0:
   target_update_interval: 1000
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64, 64])"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   pretrain_steps: 10000
   alpha: 0.5
   pretrain_epsilon: 0.1

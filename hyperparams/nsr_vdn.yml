@@ -3,7 +3,7 @@
 # env_wrapper, env_kwargs, and any constructor argument; lin_<x> is a linear schedule from x to 0.
 # Numbers in exponent form need a dot for yaml (1.0e-3, not 1e-3).
 # The team learner's hyperparameters are those of hyperparams/vdn.yml for the same id. The env runs under
-# wrappers.NSRRouter (env_wrapper), which loads the env's shipped experts itself (zoo/experts).
+# sb3_nsr.transfer.expert_router (env_wrapper): the router with the experts of the task (sb3_nsr/pretrained).
 # NSR-VFT: nsr_tau (the paper's similarity threshold tau; `tau` stays SB3's soft-update coefficient),
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
 # (env steps of the NSR phase, counted in n_timesteps), nsr_target, routing_rule.
@@ -23,7 +23,7 @@ default:
   target_update_interval: 1000
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64, 64])"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   nsr_tau: 1.0
   n_step: 1
   delta: 0.8
@@ -44,7 +44,7 @@ GridWorldMap1-v0:
   target_update_interval: 500
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64], share_parameters=False)"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   # 0.75, not 1.0: at 1.0 seed 0 was not solved in 200,000 steps (BENCHMARKS.md, transfer on the grid world).
   nsr_tau: 0.75
   n_step: 1
@@ -52,10 +52,6 @@ GridWorldMap1-v0:
   nsr_steps: 10000
   nsr_target: bootstrapped
   routing_rule: joint
-  # The NSR phase starts its episodes anywhere: the experts alone deadlock at the doorway and never see the
-  # far room (zoo.similarity, BENCHMARKS.md).
-  nsr_reset_options:
-    random_starts: true
   # The TD target values the next state by the action the router will execute there. With the paper's greedy
   # target the team learns to step back into a routed cell whose expert sends it back, forever
   # (BENCHMARKS.md, "Transfer on the grid world").
@@ -74,17 +70,13 @@ GridWorldMap2-v0:
   target_update_interval: 500
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64], share_parameters=False)"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   nsr_tau: 1.0
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
   nsr_target: bootstrapped
   routing_rule: joint
-  # The NSR phase starts its episodes anywhere: the experts alone deadlock at the doorway and never see the
-  # far room (zoo.similarity, BENCHMARKS.md).
-  nsr_reset_options:
-    random_starts: true
   # The TD target values the next state by the action the router will execute there. With the paper's greedy
   # target the team learns to step back into a routed cell whose expert sends it back, forever
   # (BENCHMARKS.md, "Transfer on the grid world").
@@ -104,7 +96,7 @@ PredatorPrey-v0:
   target_update_interval: 250
   exploration_fraction: 0.5
   policy_kwargs: "dict(net_arch=[64, 64])"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   nsr_tau: 1.0
   n_step: 1
   delta: 0.8
@@ -125,7 +117,7 @@ PacMan-v0:
   target_update_interval: 1000
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64, 64])"
-  env_wrapper: wrappers.NSRRouter
+  env_wrapper: sb3_nsr.transfer.expert_router
   nsr_tau: 1.0
   n_step: 1
   delta: 0.8

@@ -11,7 +11,7 @@ torch.set_num_threads(1)
 def check_small_image_env():
     """
     Run an env checker and allow only SB3's "minimal resolution for an image is 36x36" warning: our tasks use
-    small channel-per-feature images on purpose (DESIGN.md), read by SmallCNN.
+    small channel-per-feature images on purpose (docs/design.md), read by SmallCNN.
     """
 
     def check(checker, env) -> None:

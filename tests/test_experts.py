@@ -14,9 +14,12 @@ from stable_baselines3 import DQN
 
 import sb3_nsr
 from sb3_nsr.common.torch_layers import SmallCNN
-from sb3_nsr.envs import EXPERT_SOURCE_IDS, gridworld_v0
+from sb3_nsr.envs import gridworld_v0
 from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
-from zoo.expert_quality import SHIPPED, by_team_ghost_start, evaluate, shipped_policy
+from sb3_nsr.registration import opponent_ids, source_ids, team_task, team_tasks
+from zoo.expert_quality import by_team_ghost_start, evaluate, shipped_policy
+
+SHIPPED = [*opponent_ids(), *source_ids()]
 
 GRID_EXPERTS = [env_id for env_id in SHIPPED if env_id.startswith("GridWorld")]
 
@@ -55,7 +58,7 @@ def test_greedy_q_policy_errors(tmp_path):
         GreedyQPolicy(tmp_path / "broken.zip", normalize_images=False)
 
 
-@pytest.mark.parametrize("team_id", EXPERT_SOURCE_IDS)
+@pytest.mark.parametrize("team_id", list(team_tasks()))
 def test_load_experts_gives_one_checked_expert_per_agent(team_id, recwarn):
     env = gym.make(team_id)
     task = env.unwrapped.parallel_env
@@ -66,20 +69,20 @@ def test_load_experts_gives_one_checked_expert_per_agent(team_id, recwarn):
             assert isinstance(expert, DQN)
             assert expert.observation_space == task.local_observation_space(agent)
     # Agents with the same source task share one model.
-    sources = list(EXPERT_SOURCE_IDS[team_id].values())
+    sources = list(team_task(team_id).sources.values())
     assert len({id(e) for e in experts}) == len(set(sources))
     # Loading for acting says nothing (an n-step expert once made SB3 warn on every load).
     assert [str(w.message) for w in recwarn] == []
 
 
 def copy_experts(folder, team_id):
-    for source_id in set(EXPERT_SOURCE_IDS[team_id].values()):
+    for source_id in team_task(team_id).source_ids:
         model_path(source_id, folder).parent.mkdir(parents=True)
         shutil.copy(model_path(source_id), model_path(source_id, folder))
 
 
 def test_load_experts_names_what_is_wrong(tmp_path):
-    with pytest.raises(ValueError, match="No experts are defined for 'CartPole-v1'"):
+    with pytest.raises(ValueError, match="'CartPole-v1' is not a declared team task"):
         sb3_nsr.load_experts("CartPole-v1")
     with pytest.raises(FileNotFoundError, match="No expert for robot_1: expected a DQN trained on GridWorldMap1Robot1-v0"):
         sb3_nsr.load_experts("GridWorldMap1-v0", path=tmp_path)
@@ -165,4 +168,6 @@ def test_train_experts_needs_the_opponent_first(tmp_path):
     command = [sys.executable, "-m", "zoo.train_experts", "--out", str(tmp_path), "--tasks", "PacManSingleGhost-v0"]
     result = subprocess.run(command, capture_output=True, text=True)
     assert result.returncode != 0
-    assert "PacManSingleGhost-v0 is trained against PacManPlayer-v0's policy" in result.stderr
+    assert result.returncode == 2
+    assert "PacManSingleGhost-v0 reads a policy that is neither in --tasks nor in" in result.stderr
+    assert "PacManPlayer-v0" in result.stderr

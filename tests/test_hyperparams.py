@@ -167,7 +167,7 @@ def test_load_entry(tmp_path):
 
 @pytest.mark.parametrize("algo, algo_class", [("dqn", DQN), ("vdn", VDN), ("qmix", QMIX)])
 def test_shipped_yaml_files(algo, algo_class):
-    with open(hp.HYPERPARAMS_DIR / f"{algo}.yml") as f:
+    with open(hp.hyperparams_file(algo)) as f:
         entries = yaml.safe_load(f)
     assert "default" in entries
     for env_id, entry in entries.items():

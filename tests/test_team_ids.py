@@ -8,8 +8,12 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import sb3_nsr  # noqa: F401
-from sb3_nsr.envs import SOURCE_IDS, TEAM_IDS
+from sb3_nsr.registration import source_ids, team_tasks
 from wrappers import JointEnv, SingleAgentEnv
+
+
+TEAM_IDS = list(team_tasks())
+SOURCE_IDS = list(source_ids())
 
 
 @pytest.mark.parametrize("env_id", TEAM_IDS)

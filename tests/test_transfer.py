@@ -17,7 +17,9 @@ from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.transfer import NSRCollector, NSRModel, n_step_returns, nsr_distance
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
-from wrappers import EXECUTED_ACTION_KEY, NSRRouter
+from sb3_nsr.transfer import expert_router
+from wrappers import NSRRouter
+from wrappers.info_keys import EXECUTED_ACTION
 
 SMALL = dict(learning_starts=50, buffer_size=2_000, batch_size=16, train_freq=4, target_update_interval=100)
 N_ACTIONS = 5
@@ -279,7 +281,7 @@ def _step_and_check_execution(router, action, expected_executed, seed=0):
     twin = gym.make("GridWorldMap1-v0")
     twin.reset(seed=seed)
     twin_obs, twin_reward, *_ = twin.step(np.asarray(expected_executed))
-    np.testing.assert_array_equal(info[EXECUTED_ACTION_KEY], expected_executed)
+    np.testing.assert_array_equal(info[EXECUTED_ACTION], expected_executed)
     for key in obs:
         np.testing.assert_array_equal(obs[key], twin_obs[key])
     assert reward == twin_reward
@@ -374,7 +376,7 @@ def test_router_experts_mode_with_probability_one_executes_the_greedy_actions():
     router.reset(seed=0)
     for _ in range(20):
         _, _, terminated, truncated, info = router.step(TEAM_ACTION)
-        np.testing.assert_array_equal(info[EXECUTED_ACTION_KEY], GREEDY)
+        np.testing.assert_array_equal(info[EXECUTED_ACTION], GREEDY)
         assert info["routed"].all()
         assert "nsr_distance" not in info
         if terminated or truncated:
@@ -387,7 +389,7 @@ def _experts_mode_run(seed, probability, n_steps=40):
     executed, routed = [], []
     for _ in range(n_steps):
         _, _, terminated, truncated, info = router.step(TEAM_ACTION)
-        executed.append(info[EXECUTED_ACTION_KEY])
+        executed.append(info[EXECUTED_ACTION])
         routed.append(info["routed"])
         if terminated or truncated:
             router.reset()
@@ -448,7 +450,7 @@ class RecordExecuted(BaseCallback):
         # Called before _store_transition and the phase switch: the phase is the one the step is stored under.
         if self.model._current_phase == "learn":
             for info in self.locals["infos"]:
-                self.executed.append(np.array(info[EXECUTED_ACTION_KEY]))
+                self.executed.append(np.array(info[EXECUTED_ACTION]))
                 self.routed.append(np.array(info["routed"]))
         return True
 
@@ -704,7 +706,7 @@ def test_nsr_qmix_save_load(tmp_path):
     after = [loaded.predict(obs, deterministic=True)[0] for obs in observations]
     np.testing.assert_array_equal(before, after)
     # An evaluation env gets the loaded NSR networks; training goes on in route mode, without a new NSR phase.
-    eval_env = make_vec_env("GridWorldMap1-v0", n_envs=1, wrapper_class=NSRRouter)
+    eval_env = make_vec_env("GridWorldMap1-v0", n_envs=1, wrapper_class=expert_router)
     loaded.configure_router(eval_env)
     assert eval_env.get_attr("mode") == ["route"] and eval_env.get_attr("tau") == [2.5]
     loaded.learn(50)

@@ -144,7 +144,7 @@ def test_truncation_is_bootstrapped_termination_is_not():
 
 
 class ForcedAction(gym.Wrapper):
-    """Executes a fixed joint action whatever the team asks, and reports it (DESIGN.md contract 6)."""
+    """Executes a fixed joint action whatever the team asks, and reports it (docs/design.md, contract 6)."""
 
     def __init__(self, env, action):
         super().__init__(env)

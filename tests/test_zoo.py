@@ -25,7 +25,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_nsr  # noqa: F401
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
-from wrappers import NSRRouter
+from sb3_nsr.transfer import expert_router
 from zoo import hyperparams as hp
 from zoo import registry
 from zoo.callbacks import RoutedEvalCallback
@@ -227,7 +227,7 @@ def test_failed_and_nan_trials_are_pruned(tmp_path):
     registry.register_algo("vdn_breaking", VDN, breaking_sampler)
     try:
         args = get_parser().parse_args(
-            ["--algo", "vdn_breaking", "--env", "GridWorldMap1-v0", "-conf", str(hp.HYPERPARAMS_DIR / "vdn.yml"),
+            ["--algo", "vdn_breaking", "--env", "GridWorldMap1-v0", "-conf", str(hp.hyperparams_file("vdn")),
              "-f", str(tmp_path), "-optimize", "--storage", "memory", "--n-trials", "4", "-n", "200",
              "--n-evaluations", "2", "--eval-episodes", "1", "--pruner", "none", "-v", "0", *SMALL]  # fmt: skip
         )
@@ -276,7 +276,7 @@ def test_transfer_train_log_layout(transfer_log, algo):
     assert expected <= files, expected - files
     assert {p.name for p in (run / env_id).iterdir()} == {"config.yml", "args.yml"}
     config = yaml.safe_load((run / env_id / "config.yml").read_text())
-    assert config["env_wrapper"] == "wrappers.NSRRouter" and config["n_timesteps"] == 400 and config["n_envs"] == 4
+    assert config["env_wrapper"] == "sb3_nsr.transfer.expert_router" and config["n_timesteps"] == 400 and config["n_envs"] == 4
     evaluations = np.load(run / "evaluations.npz")
     assert list(evaluations["timesteps"]) == [200, 400]
 
@@ -299,8 +299,8 @@ def test_transfer_train_log_layout(transfer_log, algo):
 @pytest.mark.parametrize("algo_class, phase_key", [(NSRVDN, "nsr_steps"), (DVFTVDN, "pretrain_steps")])
 def test_routed_eval_callback(algo_class, phase_key):
     """The eval env plays the model's policy: routed for NSR-VFT once its NSR networks are fitted, the team's for DVFT."""
-    env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=0, wrapper_class=NSRRouter)
-    eval_env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=1, wrapper_class=NSRRouter)
+    env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=0, wrapper_class=expert_router)
+    eval_env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=1, wrapper_class=expert_router)
     assert eval_env.get_attr("mode") == ["team"]  # the router's default: the team's actions pass through
     model = algo_class("MlpPolicy", env, learning_starts=50, buffer_size=1000, seed=0, **{phase_key: 100})
     callback = RoutedEvalCallback(eval_env, n_eval_episodes=1, eval_freq=150, verbose=0)
@@ -337,7 +337,7 @@ def test_optimize_nsr_qmix(tmp_path):
         assert 0.1 <= t.params["nsr_tau"] <= 10 and t.params["n_step"] in (1, 2, 3, 5, 10) and "embed_dim" in t.params
     entry = yaml.safe_load(result.stdout.split("Best hyperparameters, for hyperparams/nsr_qmix.yml:")[1].split("Report written")[0])
     best = entry["GridWorldMap1-v0"]
-    assert best["nsr_steps"] == 200 and best["env_wrapper"] == "wrappers.NSRRouter" and "nsr_tau" in best
+    assert best["nsr_steps"] == 200 and best["env_wrapper"] == "sb3_nsr.transfer.expert_router" and "nsr_tau" in best
     hp.preprocess(best, NSRQMIX, "nsr_qmix", "printed entry")
 
 

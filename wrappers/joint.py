@@ -1,11 +1,11 @@
 """
 The joint team adapter: a PettingZoo ``ParallelEnv`` seen as one Gymnasium env for the whole team
-(DESIGN.md contract 3).
+(docs/design.md, contract 3).
 
 The team's observation is a ``Dict`` with the stacked per-agent observations (``"obs"``) and the global state
 (``"state"``), so SB3's ``DictReplayBuffer`` stores state and next state for QMIX; the team's action is a
 ``MultiDiscrete`` joint action; the reward is the task's scalar team reward. Per-agent rewards and the agents'
-stacked local views (DESIGN.md contract 2) travel in ``info``.
+stacked local views (docs/design.md, contract 2) travel in ``info``.
 
 Decisions (they hold for any task, including ones this module has never seen):
 
@@ -47,6 +47,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
+
+from wrappers import info_keys as keys
 
 
 class _Stacker:
@@ -244,10 +246,10 @@ class JointEnv(gym.Env):
             obs = self._obs.stack([observations[a] for a in self.agents])
         else:
             obs = self._obs.stack_partial([observations.get(a) for a in self.agents])
-        info: dict[str, Any] = {"rewards": np.zeros(self.n_agents, dtype=np.float32)}
+        info: dict[str, Any] = {keys.REWARDS: np.zeros(self.n_agents, dtype=np.float32)}
         if self._local is not None:
-            info["local_obs"] = self._local.stack_partial(
-                [infos[a]["local_obs"] if a in infos else None for a in self.agents]
+            info[keys.LOCAL_OBS] = self._local.stack_partial(
+                [infos[a][keys.LOCAL_OBS] if a in infos else None for a in self.agents]
             )
         try:
             state = self._state(obs)
@@ -283,15 +285,15 @@ class JointEnv(gym.Env):
             any(terminations.values())
             or any(truncations.values())
             or len(self.parallel_env.agents) != self.n_agents
-            or any(info.get("finished", False) for info in infos.values())
+            or any(info.get(keys.FINISHED, False) for info in infos.values())
         ):
             # Someone finished: let the general path do the bookkeeping (its observations are still all present).
             return self._finish_step(observations, rewards, terminations, truncations, infos)
         obs = self._obs.stack([observations[a] for a in agents])
         reward_list = [rewards[a] for a in agents]
-        info: dict[str, Any] = {"rewards": np.array(reward_list, dtype=np.float32)}
+        info: dict[str, Any] = {keys.REWARDS: np.array(reward_list, dtype=np.float32)}
         if self._local is not None:
-            info["local_obs"] = self._local.stack([infos[a]["local_obs"] for a in agents])
+            info[keys.LOCAL_OBS] = self._local.stack([infos[a][keys.LOCAL_OBS] for a in agents])
         team = self._team_reward(rewards) if self._team_reward is not None else sum(reward_list)
         return {"obs": obs, "state": self._state(obs)}, float(team), False, False, info
 
@@ -311,7 +313,7 @@ class JointEnv(gym.Env):
             trunc = bool(truncations.get(agent, False))
             leaving = term or trunc or agent not in still_in
             self._left[i] = leaving
-            finished = bool(infos.get(agent, {}).get("finished", False))
+            finished = bool(infos.get(agent, {}).get(keys.FINISHED, False))
             if not was_done[i] and (leaving or finished):
                 self._done[i] = True
                 # An agent that terminated, or finished its task, in the step the time limit came counts as
@@ -325,13 +327,13 @@ class JointEnv(gym.Env):
         obs = self._obs.stack_partial([None if was_left[i] else observations.get(a) for i, a in enumerate(agents)])
         reward_list = [0.0 if was_left[i] else float(rewards.get(a, 0.0)) for i, a in enumerate(agents)]
         info: dict[str, Any] = {
-            "rewards": np.array(reward_list, dtype=np.float32),
-            "agents_done": self._done.copy(),
-            "agents_terminated": self._terminated.copy(),
+            keys.REWARDS: np.array(reward_list, dtype=np.float32),
+            keys.AGENTS_DONE: self._done.copy(),
+            keys.AGENTS_TERMINATED: self._terminated.copy(),
         }
         if self._local is not None:
-            info["local_obs"] = self._local.stack_partial(
-                [None if was_left[i] or a not in infos else infos[a].get("local_obs") for i, a in enumerate(agents)]
+            info[keys.LOCAL_OBS] = self._local.stack_partial(
+                [None if was_left[i] or a not in infos else infos[a].get(keys.LOCAL_OBS) for i, a in enumerate(agents)]
             )
         team = self._team_reward(rewards) if self._team_reward is not None else sum(reward_list)
 

@@ -8,13 +8,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from wrappers import info_keys as keys
+from wrappers.info_keys import EXPERTS, JOINT, MODES, ROUTE, RULES, TEAM
+
 # A network of one agent: a batch of local views -> outputs (q-values of every action, or the NSR value).
 AgentNetwork = Callable[[np.ndarray], np.ndarray]
 
-#: ``info`` key under which a wrapper reports the joint action actually executed (DESIGN.md contract 6).
-EXECUTED_ACTION_KEY = "executed_action"
-MODES = ("route", "experts", "team")
-RULES = ("joint", "per_agent")
 
 
 class NSRRouter(gym.Wrapper):
@@ -32,7 +31,8 @@ class NSRRouter(gym.Wrapper):
       probability ``expert_probability``, otherwise a uniformly random action (seeded by ``reset(seed=...)``);
     * ``"team"``: the team's action passes through.
 
-    ``info`` reports what the algorithm stores and logs (DESIGN.md contract 6):
+    ``info`` reports what the algorithm stores and logs (``docs/design.md``, contract 6; the keys are
+    :mod:`wrappers.info_keys`):
 
     * ``"executed_action"``: the joint action executed;
     * ``"routed"``: per agent, whether its action came from its expert;
@@ -49,8 +49,8 @@ class NSRRouter(gym.Wrapper):
       state by the action that will be executed there (``NSRVDN(nsr_bootstrap="executed")``).
 
     :param env: the team env
-    :param experts: one network per agent (a batch of local views -> q-values); ``None`` loads the shipped
-        experts of the env's team id (``sb3_nsr.load_experts``)
+    :param experts: one network per agent (a batch of local views -> q-values);
+        :func:`sb3_nsr.transfer.expert_router` builds the router with a team task's registered experts
     :param nsr_networks: one network per agent (a batch of local views -> one value); needed by ``"route"``
     :param tau: the similarity threshold
     :param rule: ``"joint"`` or ``"per_agent"``
@@ -61,18 +61,18 @@ class NSRRouter(gym.Wrapper):
     def __init__(
         self,
         env: gym.Env,
-        experts: Sequence[AgentNetwork] | None = None,
+        experts: Sequence[AgentNetwork],
         nsr_networks: Sequence[AgentNetwork] | None = None,
         tau: float = 1.0,
-        rule: str = "joint",
-        mode: str = "team",
+        rule: str = JOINT,
+        mode: str = TEAM,
         expert_probability: float = 1.0,
     ) -> None:
         super().__init__(env)
         if rule not in RULES:
             raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
         self.n_agents = len(env.action_space.nvec)
-        self.experts = list(experts) if experts is not None else _shipped_experts(env)
+        self.experts = list(experts)
         if len(self.experts) != self.n_agents:
             raise ValueError(f"{len(self.experts)} experts for a team of {self.n_agents} agents")
         self.tau = tau
@@ -91,7 +91,7 @@ class NSRRouter(gym.Wrapper):
         """Switch between ``"route"``, ``"experts"`` and ``"team"`` (algorithms call it through ``env_method``)."""
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if mode == "route" and self.nsr_networks is None:
+        if mode == ROUTE and self.nsr_networks is None:
             raise ValueError("mode 'route' needs the NSR networks (set_nsr_networks)")
         if expert_probability is not None:
             if not 0.0 <= expert_probability <= 1.0:
@@ -129,7 +129,7 @@ class NSRRouter(gym.Wrapper):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         obs, info = self.env.reset(seed=seed, options={**self.reset_options, **(options or {})})
-        self._local_obs = info["local_obs"]
+        self._local_obs = info[keys.LOCAL_OBS]
         self._agents_done = np.zeros(self.n_agents, dtype=bool)
         self._current = None
         return obs, info
@@ -144,12 +144,12 @@ class NSRRouter(gym.Wrapper):
         # Agents whose own episode is over (a robot on its goal) take no part: the task ignores their actions.
         distance = np.where(agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
         similar = (distance <= self.tau) | agents_done
-        routed = (similar.all() if self.rule == "joint" else similar) & ~agents_done
+        routed = (similar.all() if self.rule == JOINT else similar) & ~agents_done
         return distance, routed
 
     def _decide(self, local_obs: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
         q_values = self.expert_q_values(local_obs)
-        return q_values, self.routing(local_obs, self._agents_done, q_values) if self.mode == "route" else None
+        return q_values, self.routing(local_obs, self._agents_done, q_values) if self.mode == ROUTE else None
 
     def step(self, action):
         if self._local_obs is None:
@@ -159,10 +159,10 @@ class NSRRouter(gym.Wrapper):
         q_values, decision = self._current if self._current is not None else self._decide(start_views)
         greedy = q_values.argmax(axis=1)
         extra: dict[str, Any] = {}
-        if self.mode == "route":
+        if self.mode == ROUTE:
             distance, routed = decision
-            extra["nsr_distance"] = distance
-        elif self.mode == "experts":
+            extra[keys.NSR_DISTANCE] = distance
+        elif self.mode == EXPERTS:
             routed = self._rng.random(self.n_agents) < self.expert_probability
             team_action = self._rng.integers(self.env.action_space.nvec)  # the agents that do not follow
         else:
@@ -170,29 +170,23 @@ class NSRRouter(gym.Wrapper):
         executed = np.where(routed, greedy, team_action)
 
         obs, reward, terminated, truncated, info = self.env.step(executed)
-        self._local_obs = info["local_obs"]
+        self._local_obs = info[keys.LOCAL_OBS]
         # Agents that finished their task (a robot on its goal). Not the time limit's: at a truncation the
         # decision at the last state is what a learner bootstraps with, as if the episode went on.
-        self._agents_done = info.get("agents_terminated", self._agents_done)
+        self._agents_done = info.get(keys.AGENTS_TERMINATED, self._agents_done)
         self._current = self._decide(self._local_obs)
-        info[EXECUTED_ACTION_KEY] = executed
-        info["routed"] = routed
-        info["expert_values"] = q_values.max(axis=1)
-        info["expert_q_executed"] = np.where(done_at_start, np.nan, q_values[np.arange(self.n_agents), executed])
+        info[keys.EXECUTED_ACTION] = executed
+        info[keys.ROUTED] = routed
+        info[keys.EXPERT_VALUES] = q_values.max(axis=1)
+        info[keys.EXPERT_Q_EXECUTED] = np.where(done_at_start, np.nan, q_values[np.arange(self.n_agents), executed])
         info.update(extra)
         if self.report_start_views:
-            info["start_local_obs"] = start_views
+            info[keys.START_LOCAL_OBS] = start_views
         next_q_values, next_decision = self._current
         if next_decision is not None:
-            info["next_routed"] = next_decision[1]
-            info["next_expert_action"] = next_q_values.argmax(axis=1)
+            info[keys.NEXT_ROUTED] = next_decision[1]
+            info[keys.NEXT_EXPERT_ACTION] = next_q_values.argmax(axis=1)
         if terminated or truncated:
-            info["final_expert_values"] = next_q_values.max(axis=1)
+            info[keys.FINAL_EXPERT_VALUES] = next_q_values.max(axis=1)
         return obs, reward, terminated, truncated, info
 
-
-def _shipped_experts(env: gym.Env) -> list[AgentNetwork]:
-    """The shipped experts of the env's team id, as numpy networks."""
-    from sb3_nsr.transfer.experts import expert_networks
-
-    return expert_networks(env)

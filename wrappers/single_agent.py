@@ -8,12 +8,14 @@ import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from wrappers.info_keys import LOCAL_OBS
+
 
 class SingleAgentEnv(gym.Env):
     """
     The source task of one agent: a task built with that agent as its only learner.
 
-    The observation is the agent's local view (``infos[agent]["local_obs"]``, DESIGN.md contract 2), so a
+    The observation is the agent's local view (``infos[agent]["local_obs"]``, docs/design.md, contract 2), so a
     policy trained here reads the local views of the multi-agent task unchanged.
 
     :param parallel_env: a task whose ``possible_agents`` holds exactly one learner and which defines
@@ -45,7 +47,7 @@ class SingleAgentEnv(gym.Env):
     @staticmethod
     def _split_info(info: dict) -> tuple[np.ndarray, dict]:
         info = dict(info)
-        return info.pop("local_obs"), info
+        return info.pop(LOCAL_OBS), info
 
     def render(self):
         return self.parallel_env.render()

@@ -2,7 +2,7 @@
 
     python -m zoo.demo [--algo nsr_qmix|nsr_vdn|qmix|vdn] [--budget STEPS] [--seed 0]
 
-The two robots start from the shipped single-robot experts (``zoo/experts``). NSR-QMIX first fits its N-step
+The two robots start from the shipped single-robot experts (``sb3_nsr/pretrained``). NSR-QMIX first fits its N-step
 return model under the experts, then learns as QMIX while the router lets the experts act wherever the
 team task looks like their own (the paper's Algorithm 2). Training stops as soon as the greedy team solves
 the task (both robots at their goals, no collision: team return 20), or at the budget. The end prints what a
@@ -20,11 +20,11 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 
+from sb3_nsr import team_task
 from zoo.callbacks import RoutedEvalCallback
 from zoo.runs import shipped_run, team_returns
 
 ENV_ID = "GridWorldMap1-v0"
-OPTIMAL_RETURN = 20.0
 
 
 def play(model, env, seed: int = 0) -> tuple[float, int, float, list[str]]:
@@ -56,13 +56,14 @@ def main(argv: list[str] | None = None) -> None:
     model, budget = shipped.model, shipped.n_timesteps
     transfer = hasattr(model, "configure_router")
     eval_env = shipped.make_eval_env(args.seed, render_mode="ansi")
-    solved = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_RETURN - 0.1)
+    solved_return = team_task(ENV_ID).solved_return
+    solved = StopTrainingOnRewardThreshold(reward_threshold=solved_return - 0.1)
     evaluation = RoutedEvalCallback(
         eval_env, callback_on_new_best=solved, eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0
     )
     name = args.algo.upper().replace("_", "-")
     print(f"Training {name} on {ENV_ID} (two robots, one doorway), hyperparameters from hyperparams/{args.algo}.yml"
-          f"{', experts from zoo/experts' if transfer else ''}, at most {budget:,} steps:")  # fmt: skip
+          f"{', experts from sb3_nsr/pretrained' if transfer else ''}, at most {budget:,} steps:")  # fmt: skip
     model.learn(budget, callback=evaluation, progress_bar=True)
 
     if transfer:
@@ -71,8 +72,8 @@ def main(argv: list[str] | None = None) -> None:
     random_returns = team_returns(ENV_ID, "random", action_seed=args.seed)
     print(f"\nGreedy {name} episode, first and last frames (1, 2: robots; a, b: their goals):")
     print(frames[0], "\n", frames[-1], sep="")
-    verdict = "solved" if team_return == OPTIMAL_RETURN else "not solved"
-    print(f"\n  greedy team return: {team_return:.0f} of {OPTIMAL_RETURN:.0f} ({verdict}), episode length {length}")
+    verdict = "solved" if team_return == solved_return else "not solved"
+    print(f"\n  greedy team return: {team_return:.0f} of {solved_return:.0f} ({verdict}), episode length {length}")
     print(f"  training steps taken: {model.num_timesteps:,}" + (f" (the first {model.nsr_steps:,} fit the NSR model)" if transfer else ""))
     if transfer:
         print(f"  routed steps (experts acting): {100 * model.routed_fraction:.0f}% of the agents' steps in training "

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from sb3_nsr.envs.opponents import use_expert_dir
+from zoo.user_tasks import add_task_arguments, import_task_modules
 from zoo.hyperparams import UsageError
 from zoo.train import Parser, StoreDict
 
@@ -33,8 +34,8 @@ def get_parser() -> Parser:
     add("--no-render", action="store_true", default=False, help="do not render")
     add("--env-kwargs", nargs="+", action=StoreDict, help="keyword arguments of gym.make (k:v ...), over config.yml's")
     add("--device", default="auto", help="PyTorch device")
-    add("--expert-dir", default=None, help="folder of the experts and opponents (default: the shipped zoo/experts)")
-    add("--gym-packages", nargs="+", default=[], help="modules to import first (that register envs or algos)")
+    add("--expert-dir", default=None, help="folder of the experts and opponents (default: the shipped sb3_nsr/pretrained)")
+    add_task_arguments(parser)
     return parser
 
 
@@ -60,13 +61,10 @@ def model_path(run: Path, env_id: str, load_best: bool, checkpoint: int | None) 
 
 
 def play(args: Any) -> list[tuple[float, int]]:
-    import importlib
-
     import yaml
     from stable_baselines3.common.utils import check_for_correct_spaces
 
-    for module in args.gym_packages:
-        importlib.import_module(module)
+    import_task_modules(args.gym_packages, args.layout)
     from zoo import hyperparams as hp
     from zoo.exp_manager import check_env_id, get_algo, make_env
 

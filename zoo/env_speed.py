@@ -1,4 +1,4 @@
-"""Raw speed of every team task through the joint adapter, beside bare mpe2 ``simple_tag_v3``.
+"""Raw speed of every team task through the joint adapter, beside bare mpe2 ``simple_tag``.
 
 Random joint actions, resets included, one process on one core::
 
@@ -16,8 +16,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import sb3_nsr  # noqa: F401  (registers the ids)
-from sb3_nsr.envs import TEAM_IDS
+import sb3_nsr
 
 
 def team_steps_per_second(env_id: str, n_steps: int, seed: int = 0) -> float:
@@ -34,9 +33,10 @@ def team_steps_per_second(env_id: str, n_steps: int, seed: int = 0) -> float:
 
 
 def bare_simple_tag_steps_per_second(n_steps: int, seed: int = 0) -> float:
-    from mpe2 import simple_tag_v3
+    # The module behind simple_tag_v3 (mpe2 1.1) and simple_tag_v4 (mpe2 1.2) alike.
+    from mpe2.simple_tag import simple_tag
 
-    env = simple_tag_v3.parallel_env(continuous_actions=False)
+    env = simple_tag.parallel_env(continuous_actions=False)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     agents = list(env.possible_agents)
@@ -55,7 +55,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="best of this many timings per task")
     args = parser.parse_args()
 
-    rates = {env_id: max(team_steps_per_second(env_id, args.steps) for _ in range(args.repeats)) for env_id in TEAM_IDS}
+    rates = {env_id: max(team_steps_per_second(env_id, args.steps) for _ in range(args.repeats)) for env_id in sb3_nsr.team_tasks()}
     bare = max(bare_simple_tag_steps_per_second(args.steps) for _ in range(args.repeats))
 
     print(f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, {args.steps} steps, best of {args.repeats}")
@@ -63,9 +63,9 @@ def main() -> None:
     print("|---|---:|")
     for env_id, rate in rates.items():
         print(f"| `{env_id}` | {rate:,.0f} |")
-    print(f"| bare mpe2 `simple_tag_v3` (4 agents, random) | {bare:,.0f} |")
+    print(f"| bare mpe2 `simple_tag` (4 agents, random) | {bare:,.0f} |")
     ratio = bare / rates["PredatorPrey-v0"]
-    print(f"\n`PredatorPrey-v0` takes {ratio:.2f}x the time per step of bare `simple_tag_v3` (goal: at most 1.3x)")
+    print(f"\n`PredatorPrey-v0` takes {ratio:.2f}x the time per step of bare `simple_tag` (goal: at most 1.3x)")
 
 
 if __name__ == "__main__":

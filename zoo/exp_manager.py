@@ -26,28 +26,32 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from sb3_nsr.envs import OPPONENT_IDS, SOURCE_IDS, TEAM_IDS
+from sb3_nsr.registration import opponent_ids, source_ids
 from zoo import hyperparams as hp
 from zoo.callbacks import RoutedEvalCallback, TrialEvalCallback
 from zoo.hyperparams import UsageError
 from zoo.hyperparams_opt import merge
 from zoo.registry import ALGOS, AlgoEntry
+from zoo.user_tasks import import_task_modules
 
 IN_MEMORY = ("memory", ":memory:")
 
 
-def make_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """Env factory for ``make_vec_env``; imports ``sb3_nsr`` first so that fresh ``SubprocVecEnv`` workers know our ids."""
-    import sb3_nsr  # noqa: F401
-
+def make_env(env_id: str, gym_packages: tuple[str, ...] = (), layouts: tuple[str, ...] = (), **kwargs: Any) -> gym.Env:
+    """
+    Env factory for ``make_vec_env``. A fresh ``SubprocVecEnv`` worker knows no id yet: it imports ``sb3_nsr``
+    and the command's ``--gym-packages`` and ``--layout`` first.
+    """
+    import_task_modules(list(gym_packages), list(layouts))
     return gym.make(env_id, **kwargs)
 
 
 def check_env_id(env_id: str) -> None:
-    import sb3_nsr  # noqa: F401
+    import sb3_nsr
 
     if env_id not in gym.registry:
-        raise UsageError(f"unknown env {env_id!r} (ours: {', '.join([*TEAM_IDS, *SOURCE_IDS, *OPPONENT_IDS])})")
+        ours = [*sb3_nsr.team_tasks(), *source_ids(), *opponent_ids()]
+        raise UsageError(f"unknown env {env_id!r} (ours: {', '.join(ours)}; --gym-packages or --layout add yours)")
 
 
 def get_algo(name: str) -> AlgoEntry:
@@ -99,7 +103,7 @@ class ExperimentManager:
         self.entry = get_algo(self.algo)
         check_env_id(self.env_id)
         algo_class = self.entry.algo_class
-        source = str(Path(args.conf_file) if args.conf_file else hp.HYPERPARAMS_DIR / f"{self.algo}.yml")
+        source = str(Path(args.conf_file) if args.conf_file else hp.hyperparams_file(self.algo))
         raw = hp.load_entry(self.algo, self.env_id, args.conf_file)
         hp.preprocess(raw, algo_class, self.algo, source)
         params = args.hyperparams or {}
@@ -142,9 +146,14 @@ class ExperimentManager:
 
     def _probe_env(self) -> gym.Env:
         try:
-            return self.env_wrapper(make_env(self.env_id, **self.env_kwargs))
+            return self.env_wrapper(self._make_env(**self.env_kwargs))
         except Exception as exc:  # a bad env_kwargs key or value, a wrapper that refuses the env
             raise UsageError(f"cannot make {self.env_id} with env_kwargs {self.env_kwargs}: {exc}") from None
+
+    @property
+    def _make_env(self) -> functools.partial:
+        """The env factory, picklable for ``SubprocVecEnv`` workers (they import the user's tasks first)."""
+        return functools.partial(make_env, self.env_id, tuple(self.args.gym_packages), tuple(map(str, self.args.layout)))
 
     def _model_kwargs(self, **overrides: Any) -> dict[str, Any]:
         tensorboard_log = str(Path(self.args.tensorboard_log) / self.env_id) if self.args.tensorboard_log else None
@@ -190,7 +199,7 @@ class ExperimentManager:
     def create_envs(self, n_envs: int, monitor_dir: Path | None = None, eval_env: bool = False) -> VecEnv:
         subproc = self.args.vec_env == "subproc" and n_envs > 1
         return make_vec_env(
-            functools.partial(make_env, self.env_id),
+            self._make_env,
             n_envs=n_envs,
             seed=self.seed + (10_000 if eval_env else 0),
             monitor_dir=None if monitor_dir is None else str(monitor_dir),

@@ -1,49 +1,34 @@
-"""How good the shipped policies are, beside a random and a scripted policy on the same episodes.
+"""How good the trained policies are, beside a random and a scripted policy on the same episodes.
 
-    python -m zoo.expert_quality [--episodes 200] [--expert-dir zoo/experts]
+    python -m zoo.expert_quality [--episodes 200] [--expert-dir DIR] [--team TEAM-ID ...]
+                                 [--gym-packages mymodule] [--layout map.txt]
 
-Prints the Markdown tables of ``BENCHMARKS.md``: every shipped policy beside a scripted and a random one,
-and the ghost expert from each ghost's start in the team task. Every policy plays the same seeded episodes
-of its task.
-"Success" is what the task's agent wants: reaching the goal (robots), catching the prey or Pac-Man
-(adversary, ghost), not being caught before the step limit (prey, Pac-Man).
+Prints the Markdown tables of ``BENCHMARKS.md``: every policy of the declared team tasks (their opponents and
+their agents' source tasks, :func:`sb3_nsr.register_team_task`; ``--team`` for some) beside a random one and,
+for the shipped tasks, a scripted one; and for ``PacMan-v0`` the ghost expert from each ghost's start in the
+team task. Every policy plays the same seeded episodes of its task.
+"Success" is what the task's agent wants: the episode's last ``info["is_success"]`` where the task reports
+it (the prey and Pac-Man: not caught before the step limit), else termination (reaching the goal, catching
+the prey or Pac-Man).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Callable
 
 import gymnasium as gym
 import numpy as np
 
-import sb3_nsr  # noqa: F401  (registers the ids)
+import sb3_nsr
 from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0
 from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
 from sb3_nsr.envs.opponents import use_expert_dir
+from zoo.hyperparams import UsageError
+from zoo.user_tasks import add_task_arguments, import_task_modules
 
 Policy = Callable[[np.ndarray], int]
-
-# The shipped policies in training order: the opponents first, then the experts trained against them.
-OPPONENTS = ("PredatorPreyEscape-v0", "PacManPlayer-v0")
-EXPERTS = (
-    "GridWorldMap1Robot1-v0",
-    "GridWorldMap1Robot2-v0",
-    "GridWorldMap2Robot1-v0",
-    "GridWorldMap2Robot2-v0",
-    "PredatorPreySingle-v0",
-    "PacManSingleGhost-v0",
-)
-SHIPPED = OPPONENTS + EXPERTS
-# Who wins by ending the episode early (termination) and who by lasting to the step limit.
-SURVIVORS = frozenset(OPPONENTS)
-# What each policy is trained against, for the metadata and the docs.
-TRAINED_AGAINST = {
-    "PredatorPreyEscape-v0": "3 scripted chasers (predator_prey_v0.scripted_chaser_action)",
-    "PacManPlayer-v0": "2 scripted ghosts (pacman_v0.PacManPlayerEnv's chasing ghosts)",
-    "PredatorPreySingle-v0": "a randomly moving prey (its source task's prey_policy='random')",
-    "PacManSingleGhost-v0": "the shipped DQN Pac-Man (PacManPlayer-v0)",
-}
 
 
 def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_kwargs) -> dict[str, float]:
@@ -59,15 +44,15 @@ def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_
         obs, _ = env.reset(seed=seed + episode)
         total, eaten, length, terminated, truncated = 0.0, 0.0, 0, False, False
         while not (terminated or truncated):
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
             total, length = total + float(reward), length + 1
             eaten += max(float(reward), 0.0)
         returns.append(total)
         lengths.append(length)
-        successes.append(truncated if env_id in SURVIVORS else terminated)
+        successes.append(bool(info.get("is_success", terminated)))
         pellets.append(eaten)
     env.close()
-    result = {
+    result: dict[str, float] = {
         "episodes": n_episodes,
         "success_rate": float(np.mean(successes)),
         "mean_return": float(np.mean(returns)),
@@ -101,13 +86,15 @@ def shipped_policy(env_id: str) -> Policy:
 
 
 def random_policy(env_id: str, seed: int = 0) -> Policy:
+    n_actions = int(gym.make(env_id).action_space.n)
     rng = np.random.default_rng(seed)
-    return lambda obs: int(rng.integers(5))
+    return lambda obs: int(rng.integers(n_actions))
 
 
-def scripted_policy(env_id: str) -> Policy:
-    """A hand-written policy that reads the same observation: shortest path, chase, flee."""
-    if env_id.startswith("GridWorld"):
+def scripted_policy(env_id: str) -> Policy | None:
+    """A hand-written policy of a shipped task that reads the same observation: shortest path, chase, flee
+    (``None`` for other tasks)."""
+    if isinstance(getattr(gym.make(env_id).unwrapped, "parallel_env", None), gridworld_v0.GridWorldEnv):
         return _shortest_path_policy
     if env_id == "PredatorPreySingle-v0":
         # Local view [self_vel, self_pos, obstacle_rel (4), prey_rel, prey_vel]: chase the prey.
@@ -119,7 +106,7 @@ def scripted_policy(env_id: str) -> Policy:
         return _chasing_ghost_policy
     if env_id == "PacManPlayer-v0":
         return _pellet_pacman_policy
-    raise ValueError(f"no scripted policy for {env_id}")
+    return None
 
 
 def _shortest_path_policy(obs: np.ndarray) -> int:
@@ -169,37 +156,54 @@ def _where(channel: np.ndarray) -> tuple[int, int]:
     return int(row), int(col)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=200, help="episodes per policy")
-    parser.add_argument("--expert-dir", default=None, help="folder of the policies (default: the shipped zoo/experts)")
-    args = parser.parse_args()
+    parser.add_argument("--expert-dir", default=None, help="folder of the policies (default: the shipped sb3_nsr/pretrained)")
+    parser.add_argument("--team", nargs="+", default=None, help="only the policies these team ids need")
+    add_task_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        import_task_modules(args.gym_packages, args.layout)
+        teams = [sb3_nsr.team_task(team_id) for team_id in args.team] if args.team else list(sb3_nsr.team_tasks().values())
+    except (UsageError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     if args.expert_dir:
         use_expert_dir(args.expert_dir)
 
     print(f"{args.episodes} episodes per policy, seeds 0-{args.episodes - 1}\n")
-    print("| task | what succeeds | shipped DQN: success, mean length | scripted | random |")
-    print("|---|---|---:|---:|---:|")
-    for env_id in SHIPPED:
+    print("| task | trained DQN: success, mean length | scripted | random |")
+    print("|---|---:|---:|---:|")
+    policies = dict.fromkeys([*(o for t in teams for o in t.opponents), *(s for t in teams for s in t.source_ids)])
+    for env_id in policies:
         cells = []
         for policy in (shipped_policy(env_id), scripted_policy(env_id), random_policy(env_id)):
+            if policy is None:
+                cells.append("")
+                continue
             result = evaluate(env_id, policy, args.episodes)
             cell = f"{100 * result['success_rate']:.0f}%, {result['mean_length']:.1f}"
             if "mean_pellets" in result:
                 cell += f", {result['mean_pellets']:.1f} pellets"
             cells.append(cell)
-        goal = "not caught" if env_id in SURVIVORS else ("capture" if "Prey" in env_id or "Ghost" in env_id else "goal")
-        print(f"| `{env_id}` | {goal} | " + " | ".join(cells) + " |")
+        print(f"| `{env_id}` | " + " | ".join(cells) + " |")
+    if "PacMan-v0" in {t.env_id for t in teams}:
+        ghost_table(args.episodes)
+    return 0
 
+
+def ghost_table(n_episodes: int) -> None:
+    """The ghost expert from each ghost's start in ``PacMan-v0``, beside the scripted chaser."""
     print("\nThe ghosts' policies in `PacManSingleGhost-v0`, started where each ghost of `PacMan-v0` starts\n")
     print("| team agent | shipped DQN: capture, mean return | scripted |")
     print("|---|---:|---:|")
     ghost = "PacManSingleGhost-v0"
-    expert, scripted = (by_team_ghost_start(policy, args.episodes) for policy in (shipped_policy(ghost), scripted_policy(ghost)))
+    expert, scripted = (by_team_ghost_start(policy, n_episodes) for policy in (shipped_policy(ghost), scripted_policy(ghost)))
     for agent in expert:
         cells = [f"{100 * r[agent]['success_rate']:.0f}%, {r[agent]['mean_return']:.1f}" for r in (expert, scripted)]
         print(f"| `{agent}` | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -13,6 +13,7 @@ import inspect
 import sys
 import typing
 from collections.abc import Callable
+from importlib import resources
 from pathlib import Path
 from types import NoneType, UnionType
 from typing import Any
@@ -26,7 +27,12 @@ from torch import nn
 
 from sb3_nsr.common.torch_layers import SmallCNN
 
-HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
+
+
+def hyperparams_file(algo: str) -> Path:
+    """The shipped ``hyperparams/<algo>.yml`` (package data, so an installed wheel has it too)."""
+    return Path(str(resources.files("hyperparams"))) / f"{algo}.yml"
+
 
 #: Keys of a yaml entry that are not constructor arguments of the algorithm.
 ZOO_KEYS = ("n_envs", "n_timesteps", "env_wrapper", "env_kwargs")
@@ -144,7 +150,7 @@ def format_value(value: Any) -> str:
 # ----------------------------------------------------------------------------------------------- yaml files
 def load_entry(algo: str, env_id: str, conf_file: str | None = None) -> dict[str, Any]:
     """The entry of ``env_id`` (or ``default``) in ``hyperparams/<algo>.yml`` (or ``conf_file``)."""
-    path = Path(conf_file) if conf_file else HYPERPARAMS_DIR / f"{algo}.yml"
+    path = Path(conf_file) if conf_file else hyperparams_file(algo)
     if not path.is_file():
         raise UsageError(f"hyperparameter file {str(path)!r} not found")
     try:

@@ -69,7 +69,7 @@ def register_algo(
 register_algo("dqn", DQN, hyperparams_opt.sample_dqn_params)
 register_algo("vdn", VDN, hyperparams_opt.sample_vdn_params)
 register_algo("qmix", QMIX, hyperparams_opt.sample_qmix_params)
-# The transfer methods (sb3_nsr.transfer): their env must run under wrappers.NSRRouter (the yaml's env_wrapper).
+# The transfer methods (sb3_nsr.transfer): their env runs under sb3_nsr.transfer.expert_router (the yaml's env_wrapper).
 register_algo("nsr_vdn", NSRVDN, hyperparams_opt.sample_nsr_vdn_params)
 register_algo("nsr_qmix", NSRQMIX, hyperparams_opt.sample_nsr_qmix_params)
 register_algo("dvft_vdn", DVFTVDN, hyperparams_opt.sample_dvft_vdn_params)

@@ -71,11 +71,13 @@ def team_returns(env_id: str, team: str = "random", n_episodes: int = 100, actio
     gives).
     """
     import sb3_nsr  # noqa: F401  registers the ids
-    from wrappers import NSRRouter
+    from sb3_nsr.transfer import expert_router
+    from wrappers.info_keys import EXPERTS
 
     env = gym.make(env_id)
     if team == "experts":
-        env = NSRRouter(env, mode="experts", expert_probability=1.0)
+        env = expert_router(env)
+        env.set_mode(EXPERTS, expert_probability=1.0)
     env.action_space.seed(action_seed)
     returns = []
     for seed in range(n_episodes):

@@ -46,8 +46,9 @@ from typing import Any
 
 import numpy as np
 
+from zoo.user_tasks import add_task_arguments, import_task_modules
+
 DEFAULT_ENV = "GridWorldMap1-v0"
-GRID_ENVS = ("GridWorldMap1-v0", "GridWorldMap2-v0")
 CSV_COLUMNS = ("agent", "row", "col", "visits", "D")
 TOP_K = 4
 
@@ -68,7 +69,8 @@ def get_parser() -> argparse.ArgumentParser:
     """:return: the parser of ``python -m zoo.similarity``."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add = parser.add_argument
-    add("--env", default=DEFAULT_ENV, choices=(*GRID_ENVS, "PredatorPrey-v0"), help="team id")
+    add("--env", default=DEFAULT_ENV, help="team id: a grid world (a --layout of yours too) or PredatorPrey-v0")
+    add("--expert-dir", default=None, help="folder of the experts (default: the shipped sb3_nsr/pretrained)")
     add("--nsr-steps", type=int, default=20_000, help="env steps of the NSR phase")
     add("--n-step", type=int, default=1, help="N of the N-step returns")
     add("--delta", type=float, default=0.8, help="probability of following the expert in the NSR phase")
@@ -79,18 +81,18 @@ def get_parser() -> argparse.ArgumentParser:
     add("--out", default="docs/figures", help="folder of the figures and the CSV")
     add("--trained-agent", default=None, help="zip of an NSRVDN / NSRQMIX model: its NSR model and team")
     add("--print-episode", action="store_true", help="also print the episode step by step: cells, D, who acted")
+    add_task_arguments(parser)
     return parser
 
 
 # ------------------------------------------------------------------------------------------------ envs
 def make_router_vec_env(env_id: str, seed: int | None = None):
-    """A one-env ``DummyVecEnv`` of the team id under :class:`wrappers.NSRRouter` (the shipped experts)."""
-    import sb3_nsr.envs  # noqa: F401  (registers the ids)
+    """A one-env ``DummyVecEnv`` of the team id under :class:`wrappers.NSRRouter` with its task's experts."""
     from stable_baselines3.common.env_util import make_vec_env
 
-    from wrappers import NSRRouter
+    from sb3_nsr.transfer import expert_router
 
-    return make_vec_env(env_id, n_envs=1, seed=seed, wrapper_class=NSRRouter)
+    return make_vec_env(env_id, n_envs=1, seed=seed, wrapper_class=expert_router)
 
 
 def _router(vec_env):
@@ -194,12 +196,13 @@ def cell_views(env_id: str) -> dict[str, dict[tuple[int, int], np.ndarray]]:
 
 def distance_table(env_id: str, nsr_networks, visits: np.ndarray | None = None) -> list[Row]:
     """``D`` of every robot on every floor cell, with the NSR-phase visits and the distance to the doorway."""
-    from sb3_nsr.envs.gridworld_v0 import MAPS, bfs_distances, parse_layout
-    from sb3_nsr.envs import TEAM_IDS
+    import gymnasium as gym
+
+    from sb3_nsr.envs.gridworld_v0 import bfs_distances
     from sb3_nsr.transfer.experts import expert_networks
     from sb3_nsr.transfer.nsr import nsr_distance
 
-    layout = parse_layout(MAPS[TEAM_IDS[env_id][1]["map_name"]])
+    layout = gym.make(env_id).unwrapped.parallel_env.layout
     doorway = np.min([np.where(d < 0, np.iinfo(np.int64).max, d) for d in (bfs_distances(layout.walls, c) for c in layout.doorways)], axis=0)
     experts = expert_networks(env_id)
     rows = []
@@ -472,11 +475,29 @@ def main_predator_prey(args: argparse.Namespace, out: Path) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m zoo.similarity``: write the heatmap, the CSV and the episode figure; print the top cells."""
+    import gymnasium as gym
+
+    import sb3_nsr
+    from sb3_nsr.envs.gridworld_v0 import GridWorldEnv
+    from sb3_nsr.envs.opponents import use_expert_dir
+    from zoo.hyperparams import UsageError
+
     args = get_parser().parse_args(argv)
+    try:
+        import_task_modules(args.gym_packages, args.layout)
+        sb3_nsr.team_task(args.env)
+    except (UsageError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.expert_dir:
+        use_expert_dir(args.expert_dir)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.env == "PredatorPrey-v0":
         return main_predator_prey(args, out)
+    if not isinstance(gym.make(args.env).unwrapped.parallel_env, GridWorldEnv):
+        print(f"error: zoo.similarity draws grid worlds and PredatorPrey-v0, not {args.env}", file=sys.stderr)
+        return 2
     model = None
     if args.trained_agent:
         model = load_trained_agent(args.trained_agent)

@@ -1,11 +1,13 @@
-"""How many env steps each learner needs to solve a grid world, transfer phases included.
+"""How many env steps each learner needs to solve a team task, transfer phases included.
 
     python -m zoo.steps_to_solve [--env GridWorldMap1-v0] [--algos vdn qmix nsr_vdn nsr_qmix] [--seeds 0 1 2]
                                  [--workers 2] [--out benchmarks/steps_to_solve_<env>] [-params k:v ...]
+                                 [--expert-dir DIR] [--gym-packages mymodule] [--layout map.txt]
 
 Every run uses its algorithm's shipped entry of ``hyperparams/<algo>.yml`` (``-params`` overrides, for all
-algorithms that accept them) and stops when one greedy episode reaches the optimal team return (both robots at
-their goals, no collision: 20); the task and the greedy policy are deterministic, so one episode decides. The
+algorithms that accept them) and stops when one greedy episode reaches the return of a solved episode that the
+task declares (:func:`sb3_nsr.register_team_task`'s ``solved_return``; on a grid world both robots at their
+goals, no collision: 20); the grid worlds and the greedy policy are deterministic, so one episode decides. The
 transfer learners are evaluated as they act: the team under the router, with their experts and NSR networks.
 Runs go in separate processes, ``--workers`` at a time; each finished run is appended to ``<out>.csv`` at
 once (a rerun skips the runs already there), and the end writes ``<out>.png`` and prints the table.
@@ -16,34 +18,42 @@ from __future__ import annotations
 import argparse
 import csv
 import multiprocessing
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-OPTIMAL_RETURN = 20.0
 FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds"]
 
 
-def run(env_id: str, algo: str, seed: int, overrides: dict) -> dict:
-    """One learning run until solved or out of budget; returns its CSV row."""
+def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple = ((), ())) -> dict:
+    """
+    One learning run until solved or out of budget; returns its CSV row.
+
+    :param task_modules: the ``--gym-packages`` and ``--layout`` to import first (a spawned worker knows no id)
+    """
     import torch as th
     from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 
+    from sb3_nsr import team_task
     from zoo.callbacks import RoutedEvalCallback
     from zoo.runs import shipped_run
+    from zoo.user_tasks import import_task_modules
 
     th.set_num_threads(1)
+    import_task_modules(*task_modules)
+    solved_return = team_task(env_id).solved_return
     shipped = shipped_run(algo, env_id, seed, overrides)
     model = shipped.model
-    stop = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_RETURN - 0.1)
+    stop = StopTrainingOnRewardThreshold(reward_threshold=solved_return - 0.1)
     evaluation = RoutedEvalCallback(shipped.make_eval_env(seed), callback_on_new_best=stop,
                                     eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0)  # fmt: skip
     start = time.perf_counter()
     model.learn(shipped.n_timesteps, callback=evaluation)
     routed = getattr(model, "routed_fraction", float("nan"))
     return {
-        "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= OPTIMAL_RETURN - 0.1,
+        "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= solved_return - 0.1,
         "steps": model.num_timesteps, "budget": shipped.n_timesteps, "routed_fraction": round(routed, 3),
         "seconds": round(time.perf_counter() - start, 1),
     }  # fmt: skip
@@ -82,8 +92,12 @@ def plot(rows: list[dict], algos: list[str], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
+    from sb3_nsr import team_task
+    from sb3_nsr.envs.opponents import use_expert_dir
+    from zoo.hyperparams import UsageError
     from zoo.train import StoreDict
+    from zoo.user_tasks import add_task_arguments, import_task_modules
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="GridWorldMap1-v0")
@@ -92,13 +106,25 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="path without suffix (default benchmarks/steps_to_solve_<env>)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
+    parser.add_argument("--expert-dir", default=None, help="folder of the experts (default: the shipped sb3_nsr/pretrained)")
+    add_task_arguments(parser)
     args = parser.parse_args(argv)
+    task_modules = (tuple(args.gym_packages), tuple(map(str, args.layout)))
+    try:
+        import_task_modules(*task_modules)
+        if team_task(args.env).solved_return is None:
+            raise UsageError(f"{args.env} declares no solved_return (sb3_nsr.register_team_task): nothing to stop at")
+    except (UsageError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.expert_dir:
+        use_expert_dir(args.expert_dir)  # the spawned workers inherit the environment
 
     out = args.out or Path("benchmarks") / f"steps_to_solve_{args.env}"
     csv_path, png_path = Path(f"{out}.csv"), Path(f"{out}.png")
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     done = {(r["env"], r["algo"], int(r["seed"])) for r in read_rows(csv_path)}
-    jobs = [(args.env, a, s, args.hyperparams) for s in args.seeds for a in args.algos if (args.env, a, s) not in done]
+    jobs = [(args.env, a, s, args.hyperparams, task_modules) for s in args.seeds for a in args.algos if (args.env, a, s) not in done]
     print(f"{len(jobs)} runs to go ({len(done)} already in {csv_path})", flush=True)
     context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
     with context.Pool(args.workers, maxtasksperchild=1) as pool:
@@ -122,7 +148,8 @@ def main(argv: list[str] | None = None) -> None:
             solved = sum(r["solved"] == "True" for r in mine)
             print(f"| {algo} | {', '.join(f'{s:,}' for s in steps)} | {np.mean(steps):,.0f} | {solved}/{len(mine)} |")
     print(f"\nWrote {csv_path} and {png_path}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

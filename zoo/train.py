@@ -7,12 +7,12 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from typing import Any, NoReturn
 
 from sb3_nsr.envs.opponents import use_expert_dir
 from zoo.hyperparams import UsageError, parse_cli_value
+from zoo.user_tasks import add_task_arguments, import_task_modules
 
 
 class Parser(argparse.ArgumentParser):
@@ -58,8 +58,8 @@ def get_parser() -> argparse.ArgumentParser:
     add("-params", "--hyperparams", nargs="+", action=StoreDict, help="override hyperparameters (k:v ...)")
     add("--env-kwargs", nargs="+", action=StoreDict, help="keyword arguments of gym.make (k:v ...)")
     add("-conf", "--conf-file", default=None, help="yaml file instead of hyperparams/<algo>.yml")
-    add("--expert-dir", default=None, help="folder of the experts and opponents (default: the shipped zoo/experts)")
-    add("--gym-packages", nargs="+", default=[], help="modules to import first (that register envs or algos)")
+    add("--expert-dir", default=None, help="folder of the experts and opponents (default: the shipped sb3_nsr/pretrained)")
+    add_task_arguments(parser)
     add("-optimize", "--optimize-hyperparameters", action="store_true", default=False, help="tune with Optuna")
     add("--n-trials", type=int, default=500, help="Optuna trials of this worker")
     add("--max-total-trials", type=int, default=None, help="stop when the study holds this many trials (all workers)")
@@ -83,11 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         # An environment variable reaches the tasks built in SubprocVecEnv workers too.
         use_expert_dir(args.expert_dir)
     try:
-        for module in args.gym_packages:
-            try:
-                importlib.import_module(module)
-            except ImportError as exc:
-                raise UsageError(f"cannot import --gym-packages module {module!r}: {exc}") from None
+        for line in import_task_modules(args.gym_packages, args.layout):
+            print(line)
         from zoo.exp_manager import ExperimentManager
 
         if args.n_evaluations < 1 or args.n_eval_envs < 1 or args.eval_episodes < 1:

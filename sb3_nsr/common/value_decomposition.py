@@ -16,7 +16,7 @@ from stable_baselines3.common.utils import LinearSchedule, polyak_update
 from torch.nn import functional as F
 
 from sb3_nsr.common.policies import TeamQNetwork, TeamQPolicy, check_team_spaces
-from wrappers.nsr_router import EXECUTED_ACTION_KEY
+from wrappers.info_keys import EXECUTED_ACTION
 
 SelfValueDecomposition = TypeVar("SelfValueDecomposition", bound="ValueDecomposition")
 
@@ -268,10 +268,10 @@ class ValueDecomposition(OffPolicyAlgorithm):
         infos: list[dict[str, Any]],
     ) -> None:
         # A wrapper that replaced the team's action (the NSR router, an expert-driven phase) reports the
-        # action it executed; the buffer must hold that one (DESIGN.md contract 6).
+        # action it executed; the buffer must hold that one (docs/design.md, contract 6).
         for i, info in enumerate(infos):
-            if EXECUTED_ACTION_KEY in info:
-                buffer_action[i] = info[EXECUTED_ACTION_KEY]
+            if EXECUTED_ACTION in info:
+                buffer_action[i] = info[EXECUTED_ACTION]
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def learn(

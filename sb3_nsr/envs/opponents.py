@@ -2,9 +2,10 @@
 The shipped policies that drive the agents which do not learn (the prey, Pac-Man), read straight from SB3 zips.
 
 The paper fixes these opponents to DQN-trained policies (Sections 4.2 and 4.3). The project trains them with
-``python -m zoo.train_experts`` and ships them under ``zoo/experts/<env-id>/<env-id>.zip``; another folder
-can be chosen with the environment variable ``SB3_NSR_EXPERT_DIR`` (the zoo's ``--expert-dir`` sets it, so
-that ``SubprocVecEnv`` workers see it too).
+``python -m zoo.train_experts`` and ships them as package data, ``sb3_nsr/pretrained/<env-id>/<env-id>.zip``
+(found through :mod:`importlib.resources`, so an installed wheel has them too); another folder can be chosen
+with the environment variable ``SB3_NSR_EXPERT_DIR`` (the zoo's ``--expert-dir`` sets it, so that
+``SubprocVecEnv`` workers see it too).
 
 A task steps its opponent on every env step, so :class:`GreedyQPolicy` evaluates the saved q-network
 directly from the zip's ``policy.pth`` (SB3's save format) with numpy, without building an SB3 model: tasks
@@ -19,6 +20,7 @@ import functools
 import io
 import os
 import zipfile
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -28,12 +30,17 @@ from gymnasium import spaces
 from sb3_nsr.common.numpy_networks import NumpyNetwork
 
 EXPERT_DIR_VARIABLE = "SB3_NSR_EXPERT_DIR"
-SHIPPED_EXPERT_DIR = Path(__file__).resolve().parents[2] / "zoo" / "experts"
+
+
+def shipped_expert_dir() -> Path:
+    """The folder of the shipped policies: the package data ``sb3_nsr/pretrained``."""
+    # The wheel installs the package as plain files (zip-safe is off), so the resource is a real folder.
+    return Path(str(resources.files("sb3_nsr.pretrained")))
 
 
 def expert_dir() -> Path:
-    """The folder the shipped policies are read from: ``$SB3_NSR_EXPERT_DIR``, else ``zoo/experts``."""
-    return Path(os.environ.get(EXPERT_DIR_VARIABLE) or SHIPPED_EXPERT_DIR)
+    """The folder policies are read from: ``$SB3_NSR_EXPERT_DIR``, else the shipped ones."""
+    return Path(os.environ.get(EXPERT_DIR_VARIABLE) or shipped_expert_dir())
 
 
 def use_expert_dir(folder: str | Path) -> None:

@@ -1,6 +1,7 @@
 """The paper's transfer methods on VDN and QMIX: DVFT (Section 3.1) and NSR-VFT (Section 3.2)."""
 
 from sb3_nsr.transfer.dvft import DVFTQMIX, DVFTVDN, DirectValueTransfer
+from sb3_nsr.transfer.experts import expert_router
 from sb3_nsr.transfer.nsr import NSRCollector, NSRModel, n_step_returns, nsr_distance
 from sb3_nsr.transfer.nsr_vft import NSRQMIX, NSRVDN, NSRValueTransfer
 
@@ -13,6 +14,7 @@ __all__ = [
     "NSRQMIX",
     "NSRVDN",
     "NSRValueTransfer",
+    "expert_router",
     "n_step_returns",
     "nsr_distance",
 ]

@@ -11,10 +11,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
-#: ``info`` key of ``q_i(s_i, executed a_i)`` per agent, reported by :class:`wrappers.NSRRouter`.
-EXPERT_Q_KEY = "expert_q_executed"
-#: ``info`` keys of the router's decision at the next state: per agent, routed or not, and the expert's action.
-NEXT_ROUTED_KEY, NEXT_EXPERT_ACTION_KEY = "next_routed", "next_expert_action"
+from wrappers.info_keys import EXPERT_Q_EXECUTED, NEXT_EXPERT_ACTION, NEXT_ROUTED
 
 
 class ExpertQReplayBufferSamples(NamedTuple):
@@ -62,7 +59,7 @@ class ExpertQDictReplayBuffer(IndexedDictReplayBuffer):
 
     def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
         for env_index, info in enumerate(infos):
-            self.expert_q_values[self.pos, env_index] = info.get(EXPERT_Q_KEY, np.nan)
+            self.expert_q_values[self.pos, env_index] = info.get(EXPERT_Q_EXECUTED, np.nan)
         super().add(obs, next_obs, action, reward, done, infos)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> ExpertQReplayBufferSamples:  # type: ignore[override]
@@ -98,8 +95,8 @@ class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
 
     def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
         for env_index, info in enumerate(infos):
-            self.next_routed[self.pos, env_index] = info.get(NEXT_ROUTED_KEY, False)
-            self.next_expert_actions[self.pos, env_index] = info.get(NEXT_EXPERT_ACTION_KEY, 0)
+            self.next_routed[self.pos, env_index] = info.get(NEXT_ROUTED, False)
+            self.next_expert_actions[self.pos, env_index] = info.get(NEXT_EXPERT_ACTION, 0)
         super().add(obs, next_obs, action, reward, done, infos)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> RoutedReplayBufferSamples:  # type: ignore[override]

@@ -17,6 +17,7 @@ from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBuffe
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
+from wrappers.info_keys import EXPERTS, TEAM
 
 
 class DirectValueTransfer(RoutedTeam):
@@ -38,7 +39,7 @@ class DirectValueTransfer(RoutedTeam):
     :param pretrain_epsilon: probability that an agent takes a random action instead of its expert's
     """
 
-    phase_modes: ClassVar[dict[str, str]] = {"pretrain": "experts", "learn": "team"}
+    phase_modes: ClassVar[dict[str, str]] = {"pretrain": EXPERTS, "learn": TEAM}
 
     def __init__(
         self,

@@ -28,6 +28,8 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
 from torch import nn
 
+from wrappers import info_keys as keys
+
 from sb3_nsr.common.numpy_networks import NumpyNetwork
 
 TARGETS = ("bootstrapped", "literal")
@@ -95,19 +97,19 @@ class NSRCollector:
         if not self._episodes:
             self._episodes = [{"views": [], "rewards": [], "values": [], "done": [], "terminated": []} for _ in infos]
         for episode, done, info in zip(self._episodes, dones, infos):
-            n_agents = len(info["rewards"])
-            episode["views"].append(info["start_local_obs"])
-            episode["rewards"].append(info["rewards"])
-            episode["values"].append(info["expert_values"])
-            episode["done"].append(info.get("agents_done", np.zeros(n_agents, dtype=bool)))
-            episode["terminated"].append(info.get("agents_terminated", np.zeros(n_agents, dtype=bool)))
+            n_agents = len(info[keys.REWARDS])
+            episode["views"].append(info[keys.START_LOCAL_OBS])
+            episode["rewards"].append(info[keys.REWARDS])
+            episode["values"].append(info[keys.EXPERT_VALUES])
+            episode["done"].append(info.get(keys.AGENTS_DONE, np.zeros(n_agents, dtype=bool)))
+            episode["terminated"].append(info.get(keys.AGENTS_TERMINATED, np.zeros(n_agents, dtype=bool)))
             if done:
                 self._finish(episode, info)
 
     def _finish(self, episode: dict[str, list], info: dict[str, Any]) -> None:
         """Each agent's own episode ends at the step it finished (a robot on its goal), or with the team's."""
         rewards = np.array(episode["rewards"])
-        values = np.array([*episode["values"], info["final_expert_values"]])
+        values = np.array([*episode["values"], info[keys.FINAL_EXPERT_VALUES]])
         agent_done, agent_terminated = np.array(episode["done"]), np.array(episode["terminated"])
         team_terminated = not info.get("TimeLimit.truncated", False)
         length = len(rewards)
@@ -122,6 +124,11 @@ class NSRCollector:
         self._targets.append(targets)
         for key in episode:
             episode[key] = []
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Saved with the model: the finished episodes. An episode under way is dropped, since the env that was
+        # playing it is reset when the model is loaded.
+        return {**self.__dict__, "_episodes": []}
 
     def samples(self) -> tuple[np.ndarray, np.ndarray]:
         """The finished episodes' views (n, n_agents, *view) and targets (n, n_agents); NaN where an agent had

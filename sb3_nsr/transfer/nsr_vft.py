@@ -14,12 +14,14 @@ from sb3_nsr.common.policies import TeamQPolicy
 from sb3_nsr.common.value_decomposition import LOSSES
 from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
+from sb3_nsr.registration import team_tasks
 from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
 from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
-from wrappers.nsr_router import RULES
+from wrappers import info_keys as keys
+from wrappers.info_keys import EXPERTS, ROUTE, RULES
 
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
@@ -56,14 +58,15 @@ class NSRValueTransfer(RoutedTeam):
     :param nsr_kwargs: the NSR networks and their fit: ``net_arch`` ([64, 64]), ``n_epochs`` (20),
         ``batch_size`` (256), ``learning_rate`` (1e-3); they use the team policy's features extractor
     :param nsr_reset_options: ``options`` of every reset during the NSR phase, so that its episodes cover the
-        states the experts alone would not reach; the grid worlds' yaml uses ``{random_starts: true}``
+        states the experts alone would not reach; ``None`` for those the team task declares
+        (:func:`sb3_nsr.register_team_task`; the grid worlds declare ``{"random_starts": True}``)
     :param nsr_bootstrap: how the TD target values the next state: ``"greedy"`` (the paper's: plain VDN/QMIX
         learning, with the team's own greedy action everywhere) or ``"executed"`` (an extension: where the router
         will hand an agent to its expert, that expert's action, so the team learns the value of the policy that
         is executed; needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default then)
     """
 
-    phase_modes: ClassVar[dict[str, str]] = {"nsr": "experts", "learn": "route"}
+    phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
     nsr_model: NSRModel
 
     def __init__(
@@ -125,8 +128,12 @@ class NSRValueTransfer(RoutedTeam):
         self.nsr_target = nsr_target
         self.routing_rule = routing_rule
         self.nsr_kwargs = dict(nsr_kwargs or {})
-        self.nsr_reset_options = dict(nsr_reset_options or {})
+        self.nsr_reset_options = None if nsr_reset_options is None else dict(nsr_reset_options)
         self.nsr_fitted = False
+        # Saved with the model (unlike what _setup_model builds): a loaded model goes on counting and fitting.
+        self.routed_agent_steps = 0
+        self.learning_agent_steps = 0
+        self._nsr_collector = NSRCollector(gamma, n_step, nsr_target)
         super().__init__(
             policy,
             env,
@@ -169,11 +176,8 @@ class NSRValueTransfer(RoutedTeam):
             features_extractor_class=extractor,
         ).to(self.device)
         self._nsr_fit_kwargs = {key: self.nsr_kwargs[key] for key in fit_keys if key in self.nsr_kwargs}
-        self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
         self._routed: list[np.ndarray] = []
         self._distances: list[np.ndarray] = []
-        self.routed_agent_steps = 0
-        self.learning_agent_steps = 0
 
     @property
     def routed_fraction(self) -> float:
@@ -189,19 +193,25 @@ class NSRValueTransfer(RoutedTeam):
 
     def _enter_phase(self, phase: str) -> None:
         nsr = phase == "nsr"
-        self.env.env_method("configure", report_start_views=nsr, reset_options=self.nsr_reset_options if nsr else {})
+        self.env.env_method("configure", report_start_views=nsr, reset_options=self._nsr_phase_reset_options() if nsr else {})
         if phase == "learn":
             if not self.nsr_fitted:
                 self._fit_nsr()
             self.configure_router(self.env)
         super()._enter_phase(phase)
 
+    def _nsr_phase_reset_options(self) -> dict[str, Any]:
+        if self.nsr_reset_options is not None:
+            return self.nsr_reset_options
+        spec = self.env.get_attr("spec", indices=[0])[0]
+        return team_tasks()[spec.id].nsr_reset_options if spec is not None and spec.id in team_tasks() else {}
+
     def configure_router(self, env) -> None:
         """Give a VecEnv's routers this model's NSR networks, ``tau`` and rule (an evaluation env, for one)."""
         env.env_method("set_nsr_networks", self.nsr_model.numpy_networks())
         env.env_method("configure", tau=self.nsr_tau, rule=self.routing_rule)
         if self.nsr_fitted:
-            env.env_method("set_mode", "route")
+            env.env_method("set_mode", ROUTE)
 
     def _fit_nsr(self) -> None:
         if not self._nsr_collector.n_episodes:
@@ -240,11 +250,11 @@ class NSRValueTransfer(RoutedTeam):
             self._last_obs = new_obs  # the team neither stores nor learns from the NSR phase
             return
         for info in infos:
-            self._routed.append(info["routed"])
-            self.routed_agent_steps += int(np.sum(info["routed"]))
-            self.learning_agent_steps += len(info["routed"])
-            if "nsr_distance" in info:
-                self._distances.append(info["nsr_distance"])
+            self._routed.append(info[keys.ROUTED])
+            self.routed_agent_steps += int(np.sum(info[keys.ROUTED]))
+            self.learning_agent_steps += len(info[keys.ROUTED])
+            if keys.NSR_DISTANCE in info:
+                self._distances.append(info[keys.NSR_DISTANCE])
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def dump_logs(self) -> None:
@@ -262,7 +272,7 @@ class NSRValueTransfer(RoutedTeam):
 
     # ------------------------------------------------------------------------------------------- saving
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "nsr_model", "_nsr_collector", "_routed", "_distances"]
+        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

@@ -11,6 +11,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_nsr.common.value_decomposition import ValueDecomposition
+from sb3_nsr.transfer.experts import expert_router
 from wrappers import NSRRouter
 
 
@@ -20,8 +21,8 @@ class RoutedTeam(ValueDecomposition):
     whose training runs in phases, each putting the router in a mode (``phase_modes``). Subclasses say which
     phase a step count is in (``_phase``) and what happens when a phase begins (``_enter_phase``).
 
-    A Gymnasium env (or an id) is wrapped here; a ``VecEnv`` must already hold routers, for example
-    ``make_vec_env(env_id, n_envs, wrapper_class=wrappers.NSRRouter)``, which loads the shipped experts.
+    A Gymnasium env (or an id) is wrapped here, with its team task's experts (:func:`expert_router`); a
+    ``VecEnv`` must already hold routers, for example ``make_vec_env(env_id, n_envs, wrapper_class=expert_router)``.
     """
 
     phase_modes: dict[str, str]
@@ -32,11 +33,11 @@ class RoutedTeam(ValueDecomposition):
             if not all(env.env_is_wrapped(NSRRouter)):
                 raise ValueError(
                     "The transfer algorithms need every env under wrappers.NSRRouter: build the VecEnv with "
-                    "make_vec_env(env_id, n_envs, wrapper_class=wrappers.NSRRouter) (the shipped experts), or "
+                    "make_vec_env(env_id, n_envs, wrapper_class=sb3_nsr.transfer.expert_router), or "
                     "pass an env id or a Gymnasium env"
                 )
         elif not is_wrapped(env, NSRRouter):
-            env = NSRRouter(Monitor(env) if monitor_wrapper else env)
+            env = expert_router(Monitor(env) if monitor_wrapper else env)
         return ValueDecomposition._wrap_env(env, verbose, monitor_wrapper)
 
     def _setup_model(self) -> None:

@@ -1,0 +1,160 @@
+"""
+One place to declare a team task: :func:`register_team_task`.
+
+A team task is a cooperative PettingZoo ``ParallelEnv`` whose agents learn together, each starting from the
+expert of its own single-agent source task (the paper's ``M_i``). Declaring one registers its Gymnasium ids and
+tells every part of the library what it needs: :func:`sb3_nsr.load_experts` and the router which expert each
+agent reads, ``zoo.train_experts`` which policies to train and in what order, ``zoo.steps_to_solve`` and
+``zoo.demo`` what a solved episode scores, and the NSR learners which reset options their NSR phase uses.
+The shipped tasks are declared with this call too (:mod:`sb3_nsr.shipped_tasks`); a module of your own that
+calls it reaches every zoo command through ``--gym-packages``::
+
+    from sb3_nsr import register_team_task
+
+    register_team_task(
+        "MyTeam-v0",
+        my_task.parallel_env,
+        sources={"agent_0": "MySource-v0", "agent_1": "MySource-v0"},
+        source_envs={"MySource-v0": functools.partial(my_task.parallel_env, n_agents=1)},
+    )
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+from pettingzoo import ParallelEnv
+
+from wrappers import JointEnv, SingleAgentEnv
+
+#: A factory of a task: keyword arguments (those of ``gym.make``) -> a PettingZoo ``ParallelEnv``.
+TaskFactory = Callable[..., ParallelEnv]
+
+
+@dataclass(frozen=True)
+class TeamTask:
+    """
+    What :func:`register_team_task` was told about a team task.
+
+    :param env_id: the team id (the task behind :class:`wrappers.JointEnv`)
+    :param parallel_env: the task's factory
+    :param sources: each learning agent's source-task id: its expert is the policy trained there
+    :param opponents: ids whose trained policies the task's dynamics use (a prey, Pac-Man); they are trained
+        before the experts, whose source tasks may use them too
+    :param solved_return: the team return of a solved episode, if the task has one
+    :param nsr_reset_options: the ``reset`` options of the NSR phase's episodes
+    """
+
+    env_id: str
+    parallel_env: TaskFactory
+    sources: dict[str, str]
+    opponents: tuple[str, ...] = ()
+    solved_return: float | None = None
+    nsr_reset_options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def source_ids(self) -> tuple[str, ...]:
+        """The distinct source ids, in agent order."""
+        return tuple(dict.fromkeys(self.sources.values()))
+
+
+_TEAM_TASKS: dict[str, TeamTask] = {}
+
+
+def _team_env(parallel_env: TaskFactory, **kwargs: Any) -> JointEnv:
+    return JointEnv(parallel_env(**kwargs))
+
+
+def _source_env(make_env: Callable[..., ParallelEnv | gym.Env], **kwargs: Any) -> gym.Env:
+    env = make_env(**kwargs)
+    return SingleAgentEnv(env) if isinstance(env, ParallelEnv) else env
+
+
+def _register(env_id: str, entry_point: Callable[..., gym.Env]) -> None:
+    if env_id in gym.registry:
+        del gym.registry[env_id]  # a declaration made again (a module reloaded) replaces the old one
+    gym.register(env_id, entry_point=entry_point)
+
+
+def register_team_task(
+    env_id: str,
+    parallel_env: TaskFactory,
+    sources: Mapping[str, str],
+    source_envs: Mapping[str, Callable[..., ParallelEnv | gym.Env]] | None = None,
+    opponents: Mapping[str, Callable[..., gym.Env]] | None = None,
+    solved_return: float | None = None,
+    nsr_reset_options: Mapping[str, Any] | None = None,
+) -> TeamTask:
+    """
+    Declare a team task and register its Gymnasium ids.
+
+    :param env_id: the team id, registered as ``JointEnv(parallel_env(**kwargs))``; ``gym.make`` keyword
+        arguments go to ``parallel_env``
+    :param parallel_env: the task's factory. Its ``possible_agents`` are the learners; each agent's
+        ``infos[agent]["local_obs"]`` is its local view, of ``local_observation_space(agent)`` (the task contract,
+        ``docs/design.md``), and ``state()`` / ``state_space`` give QMIX its global state when the task has them.
+        Under ``SubprocVecEnv`` it must pickle: a module-level function, or a ``functools.partial`` of one
+    :param sources: for each agent of ``possible_agents``, the id of its source task; agents may share one
+    :param source_envs: the source ids to register here: a factory of the one-agent PettingZoo task (seen
+        through :class:`wrappers.SingleAgentEnv`, whose observation is the local view) or of a Gymnasium env.
+        A source id not given here must already be registered
+    :param opponents: ids of the policies the dynamics use, with the factory of the Gymnasium env each is trained
+        on (registered here); tasks read them with :func:`sb3_nsr.envs.opponents.shipped_policy`
+    :param solved_return: the team return of a solved episode (``zoo.steps_to_solve`` stops there)
+    :param nsr_reset_options: the ``reset`` options of the NSR phase (for example ``{"random_starts": True}``, so
+        that its episodes cover states the experts alone would not reach); an NSR learner's own
+        ``nsr_reset_options`` wins
+    :return: the declaration, as :func:`team_task` gives it back
+    :raises ValueError: ``sources`` names a source id that nobody registered
+    """
+    for source_id, make_env in (source_envs or {}).items():
+        _register(source_id, functools.partial(_source_env, make_env))
+    for opponent_id, make_env in (opponents or {}).items():
+        _register(opponent_id, make_env)
+    unknown = sorted(set(sources.values()) - set(gym.registry))
+    if unknown:
+        raise ValueError(f"{env_id}: source ids {unknown} are not registered; give them in source_envs")
+    _register(env_id, functools.partial(_team_env, parallel_env))
+    task = TeamTask(
+        env_id,
+        parallel_env,
+        dict(sources),
+        tuple(opponents or ()),
+        None if solved_return is None else float(solved_return),
+        dict(nsr_reset_options or {}),
+    )
+    _TEAM_TASKS[env_id] = task
+    return task
+
+
+def team_task(env_id: str) -> TeamTask:
+    """
+    The declaration of a team id.
+
+    :raises ValueError: naming the declared team ids, if ``env_id`` is not one of them
+    """
+    if env_id not in _TEAM_TASKS:
+        raise ValueError(
+            f"{env_id!r} is not a declared team task (declared: {', '.join(_TEAM_TASKS)}); declare it with "
+            "sb3_nsr.register_team_task, in a module given to the zoo's --gym-packages"
+        )
+    return _TEAM_TASKS[env_id]
+
+
+def team_tasks() -> dict[str, TeamTask]:
+    """Every declared team task, by team id, in the order declared."""
+    return dict(_TEAM_TASKS)
+
+
+def source_ids() -> tuple[str, ...]:
+    """Every source id of a declared team task, in declaration order."""
+    return tuple(dict.fromkeys(source for task in _TEAM_TASKS.values() for source in task.source_ids))
+
+
+def opponent_ids() -> tuple[str, ...]:
+    """Every opponent id of a declared team task, in declaration order."""
+    return tuple(dict.fromkeys(opponent for task in _TEAM_TASKS.values() for opponent in task.opponents))

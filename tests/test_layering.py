@@ -1,0 +1,70 @@
+"""The layers of docs/design.md: every module imports alone, and the lower layers never import the upper ones."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("sb3_nsr", "wrappers", "zoo")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = sorted(module_name(p) for package in PACKAGES for p in (ROOT / package).rglob("*.py"))
+
+
+def imported_modules(path: Path) -> set[str]:
+    """Every module a file imports, at any depth of its code (function-level imports included)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def within(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_module_imports_alone_in_a_fresh_interpreter(module):
+    result = subprocess.run([sys.executable, "-c", f"import {module}"], cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "sb3_nsr" / "envs").glob("*.py")), ids=lambda p: p.name)
+def test_tasks_import_no_wrapper_algorithm_or_command(path):
+    allowed = ("sb3_nsr.envs", "sb3_nsr.common.numpy_networks")
+    ours = {name for name in imported_modules(path) if within(name, "sb3_nsr") or within(name, "wrappers") or within(name, "zoo")}
+    assert all(any(within(name, a) for a in allowed) for name in ours), sorted(ours)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "wrappers").glob("*.py")), ids=lambda p: p.name)
+def test_wrappers_import_nothing_of_the_library(path):
+    assert not {name for name in imported_modules(path) if within(name, "sb3_nsr") or within(name, "zoo")}
+
+
+@pytest.mark.parametrize("package", ["sb3_nsr", "wrappers"])
+def test_the_library_never_reaches_into_the_zoo(package):
+    reaching = {str(p.relative_to(ROOT)) for p in (ROOT / package).rglob("*.py") if any(within(n, "zoo") for n in imported_modules(p))}
+    assert not reaching
+
+
+def test_tasks_read_their_opponents_from_the_package_data(monkeypatch):
+    import sb3_nsr
+    from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, model_path, shipped_expert_dir
+
+    monkeypatch.delenv(EXPERT_DIR_VARIABLE, raising=False)
+    assert shipped_expert_dir() == Path(sb3_nsr.__file__).parent / "pretrained"
+    assert model_path("PacManPlayer-v0").is_file()
