@@ -8,7 +8,7 @@
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
 # (env steps of the NSR phase, counted in n_timesteps), nsr_target, routing_rule.
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
-# and the grid ids' nsr_bootstrap;
+# and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
 # the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).
 
 default:
@@ -30,6 +30,7 @@ default:
   nsr_steps: 10000
   nsr_target: bootstrapped
   routing_rule: joint
+  nsr_bootstrap: executed
 
 GridWorldMap1-v0:
   n_envs: 4
@@ -102,6 +103,8 @@ PredatorPrey-v0:
   nsr_steps: 10000
   nsr_target: bootstrapped
   routing_rule: joint
+  # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").
+  nsr_bootstrap: greedy
 
 # qmix.yml has no PacMan-v0 entry: its default one.
 PacMan-v0:
@@ -123,3 +126,5 @@ PacMan-v0:
   nsr_steps: 10000
   nsr_target: bootstrapped
   routing_rule: joint
+  # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").
+  nsr_bootstrap: greedy

@@ -1,5 +1,7 @@
 """Unit tests of zoo.hyperparams: safe reading of policy_kwargs strings, lin_ schedules, typing of -params."""
 
+import inspect
+
 import gymnasium as gym
 import pytest
 import torch as th
@@ -14,6 +16,7 @@ from sb3_nsr import QMIX, VDN
 from sb3_nsr.common.torch_layers import SmallCNN
 from zoo import hyperparams as hp
 from zoo.hyperparams import UsageError
+from zoo.registry import ALGOS
 
 
 @pytest.mark.parametrize(
@@ -174,3 +177,16 @@ def test_shipped_yaml_files(algo, algo_class):
         assert env_id == "default" or env_id in gym.registry
         out = hp.preprocess(entry, algo_class, algo, env_id)
         assert out["n_envs"] == 4 and isinstance(out["learning_rate"], float)
+
+
+@pytest.mark.parametrize("algo", ["vdn", "qmix", "dvft_vdn", "dvft_qmix", "nsr_vdn", "nsr_qmix"])
+def test_the_classes_defaults_are_the_yaml_default_entries(algo):
+    """A task of yours gets the same learner from Python (the class's defaults) and from the zoo (``default``)."""
+    entry = hp.load_entry(algo, "an id with no entry of its own")
+    arguments = hp.preprocess({k: v for k, v in entry.items() if k != "env_wrapper"}, ALGOS[algo].algo_class, algo, "default")
+    defaults = {name: p.default for name, p in inspect.signature(ALGOS[algo].algo_class).parameters.items()}
+    policy_kwargs = arguments.pop("policy_kwargs")
+    for key in ("n_envs", "n_timesteps", "policy", "env_kwargs", "env_wrapper"):
+        arguments.pop(key, None)
+    assert {key: defaults[key] for key in arguments} == arguments
+    assert policy_kwargs == {"net_arch": [64, 64]}  # the team policies' default net_arch

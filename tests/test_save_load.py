@@ -49,9 +49,10 @@ BUFFER_CASES = [
     *(pytest.param(model_class, {}, DictReplayBuffer, set(), id=model_class.__name__) for model_class in [VDN, QMIX]),
     *(pytest.param(model_class, {}, ExpertQDictReplayBuffer, {"expert_q_values"}, id=model_class.__name__)
       for model_class in DVFT_LEARNERS),
-    *(pytest.param(model_class, {}, DictReplayBuffer, set(), id=model_class.__name__) for model_class in NSR_LEARNERS),
-    *(pytest.param(model_class, dict(nsr_bootstrap="executed"), RoutedDictReplayBuffer, {"next_routed", "next_expert_actions"},
-                   id=f"{model_class.__name__}-executed") for model_class in NSR_LEARNERS),
+    *(pytest.param(model_class, dict(nsr_bootstrap="greedy"), DictReplayBuffer, set(), id=f"{model_class.__name__}-greedy")
+      for model_class in NSR_LEARNERS),
+    *(pytest.param(model_class, {}, RoutedDictReplayBuffer, {"next_routed", "next_expert_actions"}, id=model_class.__name__)
+      for model_class in NSR_LEARNERS),
 ]  # fmt: skip
 
 
@@ -255,7 +256,7 @@ def test_loaded_nsr_model_routes_the_same(tmp_path: Path, model_class: type[Valu
 @pytest.mark.parametrize("model_class", NSR_LEARNERS)
 def test_routing_statistics_survive_save_load(tmp_path: Path, model_class: type[ValueDecomposition]) -> None:
     model = trained_model(model_class, nsr_tau=1e9)
-    assert model.routed_fraction == 1.0
+    assert model.routed_fraction > 0.9  # all but the steps of a robot already on its goal
     model.save(tmp_path / "model.zip")
     loaded = model_class.load(tmp_path / "model.zip")
     assert (loaded.routed_agent_steps, loaded.learning_agent_steps) == (model.routed_agent_steps, model.learning_agent_steps)

@@ -84,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
         use_expert_dir(args.expert_dir)
     try:
         for line in import_task_modules(args.gym_packages, args.layout):
-            print(line)
+            if args.verbose > 0:
+                print(line)
         from zoo.exp_manager import ExperimentManager
 
         if args.n_evaluations < 1 or args.n_eval_envs < 1 or args.eval_episodes < 1:

@@ -31,6 +31,11 @@ class ValueDecomposition(OffPolicyAlgorithm):
     QMIX) is chosen by the policy. The learning loop is DQN's, on the joint adapter's ``Dict`` observation
     and ``MultiDiscrete`` joint action.
 
+    The arguments are DQN's, in DQN's order. The defaults are those of the zoo's ``default`` entries
+    (``hyperparams/<algo>.yml``), which solve a small grid map nobody tuned for (``BENCHMARKS.md``, "A map
+    of your own"): where they differ from DQN's, ``learning_starts=1000``, ``batch_size=64``, ``gamma=0.95``,
+    ``train_freq=1``, ``target_update_interval=1000`` and ``exploration_fraction=0.3``.
+
     :param policy: the policy model to use (``MlpPolicy``, ``CnnPolicy``, ...)
     :param env: the environment to learn from (a :class:`wrappers.JointEnv`; if registered, can be str)
     :param learning_rate: the learning rate, it can be a function of the current progress remaining (from 1 to 0)
@@ -77,17 +82,17 @@ class ValueDecomposition(OffPolicyAlgorithm):
         env: GymEnv | str,
         learning_rate: float | Schedule = 5e-4,
         buffer_size: int = 1_000_000,
-        learning_starts: int = 100,
-        batch_size: int = 32,
+        learning_starts: int = 1000,
+        batch_size: int = 64,
         tau: float = 1.0,
-        gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 4,
+        gamma: float = 0.95,
+        train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = False,
-        target_update_interval: int = 10000,
-        exploration_fraction: float = 0.1,
+        target_update_interval: int = 1000,
+        exploration_fraction: float = 0.3,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.05,
         max_grad_norm: float = 10,

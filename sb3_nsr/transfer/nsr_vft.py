@@ -60,10 +60,13 @@ class NSRValueTransfer(RoutedTeam):
     :param nsr_reset_options: ``options`` of every reset during the NSR phase, so that its episodes cover the
         states the experts alone would not reach; ``None`` for those the team task declares
         (:func:`sb3_nsr.register_team_task`; the grid worlds declare ``{"random_starts": True}``)
-    :param nsr_bootstrap: how the TD target values the next state: ``"greedy"`` (the paper's: plain VDN/QMIX
-        learning, with the team's own greedy action everywhere) or ``"executed"`` (an extension: where the router
-        will hand an agent to its expert, that expert's action, so the team learns the value of the policy that
-        is executed; needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default then)
+    :param nsr_bootstrap: how the TD target values the next state: ``"executed"`` (the default, an extension:
+        where the router will hand an agent to its expert, that expert's action, so the team learns the value of
+        the policy that is executed; needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default
+        then) or ``"greedy"`` (the paper's: plain VDN/QMIX learning, with the team's own greedy action
+        everywhere). On the grid worlds, a map of a user's included, the greedy target learns a loop between
+        routed and learned cells; on predator-prey and Pac-Man ``"executed"`` measured no better
+        (``BENCHMARKS.md``)
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
@@ -75,17 +78,17 @@ class NSRValueTransfer(RoutedTeam):
         env: GymEnv | str,
         learning_rate: float | Schedule = 5e-4,
         buffer_size: int = 1_000_000,
-        learning_starts: int = 100,
-        batch_size: int = 32,
+        learning_starts: int = 1000,
+        batch_size: int = 64,
         tau: float = 1.0,
-        gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 4,
+        gamma: float = 0.95,
+        train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = False,
-        target_update_interval: int = 10000,
-        exploration_fraction: float = 0.1,
+        target_update_interval: int = 1000,
+        exploration_fraction: float = 0.3,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.05,
         max_grad_norm: float = 10,
@@ -99,7 +102,7 @@ class NSRValueTransfer(RoutedTeam):
         routing_rule: str = "joint",
         nsr_kwargs: dict[str, Any] | None = None,
         nsr_reset_options: dict[str, Any] | None = None,
-        nsr_bootstrap: str = "greedy",
+        nsr_bootstrap: str = "executed",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
