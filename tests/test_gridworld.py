@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import os
+
+# Before pygame is imported: the "human" render mode (which the env checkers try) then needs no display.
+os.environ["SDL_VIDEODRIVER"] = "dummy"
+
 import time
 import warnings
 
 import gymnasium as gym
 import numpy as np
+import pygame
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
@@ -208,7 +214,7 @@ def test_termination_when_both_reach_their_goals():
 
 
 def test_step_limit_truncates():
-    env = gridworld_v0.parallel_env(max_steps=3)
+    env = gridworld_v0.parallel_env(max_cycles=3)
     env.reset()
     for _ in range(2):
         _, _, term, trunc, _ = step(env, STOP, STOP)
@@ -216,8 +222,16 @@ def test_step_limit_truncates():
     _, _, term, trunc, _ = step(env, STOP, STOP)
     assert term == {"robot_1": False, "robot_2": False} and trunc == {"robot_1": True, "robot_2": True}
     assert env.agents == []
-    assert gridworld_v0.parallel_env().max_steps == 50
-    assert gridworld_v0.parallel_env("map2").max_steps == 100
+    assert gridworld_v0.parallel_env().max_cycles == 50
+    assert gridworld_v0.parallel_env("map2").max_cycles == 100
+
+
+def test_max_steps_is_an_alias_of_max_cycles():
+    env = gridworld_v0.parallel_env(max_steps=3)
+    assert env.max_cycles == env.max_steps == 3
+    assert gridworld_v0.parallel_env(max_cycles=3, max_steps=3).max_steps == 3
+    with pytest.raises(ValueError, match="alias"):
+        gridworld_v0.parallel_env(max_cycles=3, max_steps=4)
 
 
 def test_invalid_actions():
@@ -332,8 +346,8 @@ def test_custom_layout_and_default_step_limit():
     assert env.layout.shape == (5, 7) and env.doorways == ((2, 3),)
     assert env.map_name is None
     # Longest BFS distance from a floor cell to a goal is 6 ((1, 1) -> (3, 5)).
-    assert env.max_steps == 24
-    assert gridworld_v0.parallel_env(layout=GOOD, max_steps=7).max_steps == 7
+    assert env.max_cycles == 24
+    assert gridworld_v0.parallel_env(layout=GOOD, max_cycles=7).max_cycles == 7
     # Outside the layout counts as wall: no border needed.
     open_layout = "1..D..2\nb..#..a"
     env = gridworld_v0.parallel_env(layout=open_layout)
@@ -369,9 +383,9 @@ def test_invalid_constructor_arguments():
     with pytest.raises(ValueError, match="robots"):
         gridworld_v0.parallel_env(robots=())
     with pytest.raises(ValueError, match="render_mode"):
-        gridworld_v0.parallel_env(render_mode="human")
-    with pytest.raises(ValueError, match="max_steps"):
-        gridworld_v0.parallel_env(max_steps=0)
+        gridworld_v0.parallel_env(render_mode="rgb")
+    with pytest.raises(ValueError, match="max_cycles"):
+        gridworld_v0.parallel_env(max_cycles=0)
 
 
 # ------------------------------------------------------------------------------------------------ BFS
@@ -419,6 +433,20 @@ def test_render():
     assert board.count("1") == 1 and board.count("2") == 1
     with pytest.warns(UserWarning, match="render mode"):
         assert gridworld_v0.parallel_env().render() is None
+
+
+def test_human_render_shows_the_rgb_frame_scaled_up():
+    human, rgb = (gridworld_v0.parallel_env(render_mode=mode) for mode in ("human", "rgb_array"))
+    for env in (human, rgb):
+        env.reset(options=placed(robot_1=(3, 4)))
+        env.step({"robot_1": EAST, "robot_2": STOP})
+    # The step drew the frame: a whole factor 4 brings map1's 176 x 112 pixels near the 800 pixel window.
+    window = pygame.display.get_surface()
+    assert window.get_size() == (4 * 11 * 16, 4 * 7 * 16)
+    np.testing.assert_array_equal(pygame.surfarray.array3d(window).transpose(1, 0, 2)[::4, ::4], rgb.render())
+    assert human.render() is None
+    human.close()
+    assert not pygame.display.get_init()
 
 
 def test_bare_env_speed():

@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
-from mpe2 import simple_spread_v3, simple_tag_v3
+# The modules behind simple_spread_v3 / simple_tag_v3 (mpe2 1.1) and their v4 (mpe2 1.2) alike.
+from mpe2.simple_spread import simple_spread
+from mpe2.simple_tag import simple_tag
 from pettingzoo import ParallelEnv
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -174,7 +176,7 @@ def make_toy(task_cls=ToyEnv, render_mode: str | None = None, state: bool | None
 
 
 def make_mpe(module_name: str, render_mode: str | None = None, max_cycles: int = 25) -> JointEnv:
-    module = {"simple_spread_v3": simple_spread_v3, "simple_tag_v3": simple_tag_v3}[module_name]
+    module = {"simple_spread": simple_spread, "simple_tag": simple_tag}[module_name]
     return JointEnv(module.parallel_env(continuous_actions=False, max_cycles=max_cycles, render_mode=render_mode))
 
 
@@ -184,7 +186,7 @@ TOY_TASKS = {
     "JointHeteroToy-v0": HeteroToyEnv,
     "JointImageToy-v0": ImageToyEnv,
 }
-MPE_TASKS = ("simple_spread_v3", "simple_tag_v3")
+MPE_TASKS = ("simple_spread", "simple_tag")
 
 # Registered so that check_env also runs its render-mode and close checks (they need env.spec).
 for _env_id, _cls in TOY_TASKS.items():
@@ -294,7 +296,7 @@ def test_declared_state_without_state_method():
 @pytest.mark.parametrize("name", MPE_TASKS)
 def test_spaces_mpe(name):
     env = make_mpe(name)
-    raw = {"simple_spread_v3": simple_spread_v3, "simple_tag_v3": simple_tag_v3}[name].parallel_env(
+    raw = {"simple_spread": simple_spread, "simple_tag": simple_tag}[name].parallel_env(
         continuous_actions=False
     )
     n = len(raw.possible_agents)
@@ -312,7 +314,7 @@ def test_spaces_mpe(name):
         np.testing.assert_array_equal(obs["obs"][i, : sizes[i]], raw_obs[agent])
         assert not obs["obs"][i, sizes[i] :].any()
     np.testing.assert_array_equal(obs["state"], raw.state())
-    if name == "simple_tag_v3":
+    if name == "simple_tag":
         assert sizes == [16, 16, 16, 14]
 
 
@@ -527,7 +529,7 @@ def test_good_action_types():
 VEC_FACTORIES = {
     "toy": functools.partial(make_toy, ToyEnv, max_steps=7),
     "toy_hetero_leaving": functools.partial(make_toy, HeteroToyEnv, max_steps=9, schedule={"toy_1": (3, "term")}),
-    "simple_tag": functools.partial(make_mpe, "simple_tag_v3", max_cycles=10),
+    "simple_tag": functools.partial(make_mpe, "simple_tag", max_cycles=10),
 }
 
 
@@ -627,8 +629,8 @@ def trajectory(env: JointEnv, seed: int, n_steps: int = 30):
     "factory",
     [
         functools.partial(make_toy, ToyEnv),
-        functools.partial(make_mpe, "simple_spread_v3"),
-        functools.partial(make_mpe, "simple_tag_v3"),
+        functools.partial(make_mpe, "simple_spread"),
+        functools.partial(make_mpe, "simple_tag"),
     ],
 )
 def test_seeding(factory):

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import os
+
+# Before pygame is imported: the "human" render mode (which the env checkers try) then needs no display.
+os.environ["SDL_VIDEODRIVER"] = "dummy"
 
 import gymnasium as gym
 import numpy as np
+import pygame
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
@@ -47,7 +52,7 @@ def test_parallel_api(num_ghosts, maze):
     pacman_policy = "dqn" if maze == "maze1" else "scripted"
     parallel_api_test(pacman_v0.parallel_env(maze=maze, num_ghosts=num_ghosts, pacman_policy=pacman_policy), num_cycles=1000)
     # Long episodes with a Pac-Man that rarely gets caught, so the 1000 cycles are really run.
-    long = pacman_v0.parallel_env(maze=maze, num_ghosts=num_ghosts, max_steps=1000, pacman_policy="random")
+    long = pacman_v0.parallel_env(maze=maze, num_ghosts=num_ghosts, max_cycles=1000, pacman_policy="random")
     parallel_api_test(long, num_cycles=1000)
 
 
@@ -216,7 +221,7 @@ def test_following_is_not_a_capture():
 
 
 def test_step_limit_truncates_not_terminates():
-    env = det_env(max_steps=3)
+    env = det_env(max_cycles=3)
     env.reset(seed=0)
     for _ in range(2):
         _, rew, term, trunc, _ = env.step({"ghost_0": STOP, "ghost_1": STOP})
@@ -233,6 +238,18 @@ def test_step_limit_truncates_not_terminates():
     assert rew["ghost_0"] == -1.0 and not term["ghost_0"] and not trunc["ghost_0"]
     _, rew, term, trunc, _ = env.step({"ghost_0": STOP, "ghost_1": EAST})
     assert rew["ghost_0"] == 10.0 and term["ghost_0"] and not trunc["ghost_0"]
+
+
+def test_max_steps_is_an_alias_of_max_cycles():
+    env = pacman_v0.parallel_env(max_steps=3)
+    assert env.max_cycles == env.max_steps == 3
+    assert pacman_v0.parallel_env().max_steps == 100
+    assert player(max_steps=3).world.max_cycles == 3
+    assert pacman_v0.parallel_env(max_cycles=3, max_steps=3).max_cycles == 3
+    with pytest.raises(ValueError, match="alias"):
+        pacman_v0.parallel_env(max_cycles=3, max_steps=4)
+    with pytest.raises(ValueError, match="alias"):
+        player(max_cycles=3, max_steps=4)
 
 
 def test_pellets_are_eaten_and_respawn():
@@ -353,7 +370,7 @@ def test_pacman_speed_and_random_policy():
     for _ in range(20):
         env.step({"ghost_0": STOP, "ghost_1": STOP})
         assert env.maze.cells[env._pac] == (9, 9)
-    env = pacman_v0.parallel_env(pacman_policy="random", pacman_speed=1.0, max_steps=1000)
+    env = pacman_v0.parallel_env(pacman_policy="random", pacman_speed=1.0, max_cycles=1000)
     env.reset(seed=0)
     seen = set()
     for _ in range(200):
@@ -482,7 +499,21 @@ def test_render_modes():
     env.reset(seed=0, options={"ghosts": [(9, 9), (1, 1)]})
     assert env.render().splitlines()[9][9] == "X"
     with pytest.raises(ValueError):
-        pacman_v0.parallel_env(render_mode="human")
+        pacman_v0.parallel_env(render_mode="rgb")
+
+
+def test_human_render_shows_the_rgb_image_scaled_up():
+    human, rgb = (pacman_v0.parallel_env(render_mode=mode) for mode in ("human", "rgb_array"))
+    for env in (human, rgb):
+        env.reset(seed=0)
+        env.step({"ghost_0": EAST, "ghost_1": WEST})
+    # The step drew the image: a whole factor 5 brings maze1's 152 x 104 pixels near the 800 pixel window.
+    window = pygame.display.get_surface()
+    assert window.get_size() == (5 * W * 8, 5 * H * 8)
+    np.testing.assert_array_equal(pygame.surfarray.array3d(window).transpose(1, 0, 2)[::5, ::5], rgb.render())
+    assert human.render() is None
+    human.close()
+    assert not pygame.display.get_init()
 
 
 # ------------------------------------------------------------------------------------------------ Pac-Man's task
@@ -537,7 +568,7 @@ def test_player_spaces_and_dynamics_of_the_team_task():
     assert env.action_space == gym.spaces.Discrete(5)
     assert env.world.possible_agents == ["ghost_0", "ghost_1"]
     # Same slowness and step limit as the team task.
-    assert env.world.pacman_speed == team.pacman_speed and env.world.max_steps == team.max_steps
+    assert env.world.pacman_speed == team.pacman_speed and env.world.max_cycles == team.max_cycles
     obs, info = env.reset(seed=0)
     assert info == {"pellets_eaten": 0}
     team.reset(seed=0)
@@ -579,7 +610,7 @@ def test_player_caught_gives_minus_ten_and_terminates():
 
 
 def test_player_step_limit_truncates():
-    env = player(max_steps=3, pacman_speed=1.0)
+    env = player(max_cycles=3, pacman_speed=1.0)
     env.reset(seed=0, options={"ghosts": [(1, 1), (1, 17)], "pellets": []})
     for _ in range(2):
         _, reward, term, trunc, _ = env.step(STOP)

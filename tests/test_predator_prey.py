@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import os
+
+# Before pygame is imported: the "human" render mode (which the env checkers try) then needs no display.
+os.environ["SDL_VIDEODRIVER"] = "dummy"
+
 import warnings
 
 import gymnasium as gym
 import numpy as np
+import pygame
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
-from mpe2 import simple_tag_v3
+from mpe2.simple_tag import simple_tag  # simple_tag_v3 in mpe2 1.1, simple_tag_v4 in 1.2
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -109,7 +115,7 @@ def test_same_physics_and_observations_as_mpe2(num_adversaries):
     actions_rng = np.random.default_rng(0)
     prey = {"action": 0}
     env = predator_prey_v0.parallel_env(num_adversaries=n, prey_policy=lambda obs, rng: prey["action"])
-    reference = simple_tag_v3.raw_env(num_adversaries=n, continuous_actions=False, max_cycles=10**6)
+    reference = simple_tag.raw_env(num_adversaries=n, continuous_actions=False, max_cycles=10**6)
     reference.reset(seed=0)
     world = reference.world
     sizes = np.array([e.size for e in world.entities])
@@ -326,6 +332,20 @@ def test_rgb_render():
     assert frame.shape == (350, 350, 3) and frame.dtype == np.uint8
     colours = {tuple(c) for c in frame.reshape(-1, 3)}
     assert {(255, 255, 255), (170, 70, 70), (70, 170, 70), (50, 50, 50)} <= colours
+
+
+def test_human_render_shows_the_rgb_view_scaled_up():
+    human, rgb = (predator_prey_v0.parallel_env(render_mode=mode) for mode in ("human", "rgb_array"))
+    for env in (human, rgb):
+        env.reset(seed=0)
+        env.step(still(env))
+    # The step drew the view, twice as large as the 350 pixel frame (mpe2's 700 pixel window).
+    window = pygame.display.get_surface()
+    assert window.get_size() == (700, 700)
+    np.testing.assert_array_equal(pygame.surfarray.array3d(window).transpose(1, 0, 2)[::2, ::2], rgb.render())
+    assert human.render() is None
+    human.close()
+    assert not pygame.display.get_init()
 
 
 # ------------------------------------------------------------------------------------------------ prey observation

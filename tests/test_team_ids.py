@@ -11,7 +11,6 @@ import sb3_nsr  # noqa: F401
 from sb3_nsr.registration import source_ids, team_tasks
 from wrappers import JointEnv, SingleAgentEnv
 
-
 TEAM_IDS = list(team_tasks())
 SOURCE_IDS = list(source_ids())
 

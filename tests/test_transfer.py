@@ -15,9 +15,8 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
-from sb3_nsr.transfer import NSRCollector, NSRModel, n_step_returns, nsr_distance
+from sb3_nsr.transfer import NSRCollector, NSRModel, expert_router, n_step_returns, nsr_distance
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
-from sb3_nsr.transfer import expert_router
 from wrappers import NSRRouter
 from wrappers.info_keys import EXECUTED_ACTION
 

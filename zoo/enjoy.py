@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 
 from sb3_nsr.envs.opponents import use_expert_dir
-from zoo.user_tasks import add_task_arguments, import_task_modules
 from zoo.hyperparams import UsageError
 from zoo.train import Parser, StoreDict
+from zoo.user_tasks import add_task_arguments, import_task_modules
 
 
 def get_parser() -> Parser:

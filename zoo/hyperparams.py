@@ -28,7 +28,6 @@ from torch import nn
 from sb3_nsr.common.torch_layers import SmallCNN
 
 
-
 def hyperparams_file(algo: str) -> Path:
     """The shipped ``hyperparams/<algo>.yml`` (package data, so an installed wheel has it too)."""
     return Path(str(resources.files("hyperparams"))) / f"{algo}.yml"

@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = [r for r in read_rows(csv_path) if r["env"] == args.env]
     plot(rows, args.algos, png_path)
-    print(f"\n| algo | steps to solve, per seed | mean | solved |\n|---|---|---:|---:|")
+    print("\n| algo | steps to solve, per seed | mean | solved |\n|---|---|---:|---:|")
     for algo in args.algos:
         mine = sorted((r for r in rows if r["algo"] == algo), key=lambda r: int(r["seed"]))
         steps = [int(r["steps"]) for r in mine]

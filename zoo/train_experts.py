@@ -55,7 +55,9 @@ def train_one(env_id: str, out: Path, seed: int, n_timesteps: int, eval_episodes
         command += ["-n", str(n_timesteps)]
     with tempfile.TemporaryDirectory() as logs:
         start = time.perf_counter()
-        subprocess.run([*command, "-f", logs], check=True, env={**os.environ, "PYTHONHASHSEED": "0"})
+        result = subprocess.run([*command, "-f", logs], capture_output=True, text=True, env={**os.environ, "PYTHONHASHSEED": "0"})
+        if result.returncode:
+            raise RuntimeError(f"training {env_id} failed ({shlex.join(command)}):\n{result.stdout}{result.stderr}")
         seconds = time.perf_counter() - start
         run = Path(logs) / "dqn" / f"{env_id}_1"
         config = yaml.safe_load((run / env_id / "config.yml").read_text())

@@ -59,7 +59,7 @@ methods' per-robot targets stop there, as its source task's episode does).
 20 (+10 each, no collision).
 
 **Episode end.** Terminated (all agents) when every robot is on its goal; otherwise truncated (all agents,
-terminations False) after ``max_steps`` steps: 50 on ``map1``, 100 on ``map2`` (about 4 and 5.5 times the
+terminations False) after ``max_cycles`` steps: 50 on ``map1``, 100 on ``map2`` (about 4 and 5.5 times the
 shortest path), and on a custom layout 4 times the largest BFS distance from any floor cell to a robot's goal.
 
 **Observations** (images, channel first, ``uint8``; a present feature is 255, so SB3's ``/ 255`` gives 1.0):
@@ -71,11 +71,14 @@ shortest path), and on a custom layout 4 times the largest BFS distance from any
 * global state (``state()``, ``state_space``), ``Box(0, 255, (5, H, W))``: 0 walls, 1 robot 1, 2 robot 2,
   3 goal 1, 4 goal 2 (the channels of an absent robot are empty).
 
-**Parameters** of :func:`parallel_env`: ``map_name`` (``"map1"`` or ``"map2"``), ``layout`` (your own layout
-text, replaces ``map_name``), ``robots`` (which robots exist; one robot gives its source task), ``max_steps``,
-``random_starts`` (each robot starts on a uniformly drawn floor cell from which its goal is reachable, other
-than its goal and the other robot's start, drawn with the env's seeded generator) and ``render_mode``
-(``None``, ``"rgb_array"``: ``(16 H, 16 W, 3)`` ``uint8``, ``"ansi"``: the board as text).
+**Parameters** of :func:`parallel_env` (the task as a PettingZoo ``ParallelEnv``) and of :func:`env` (the same
+task as an ``AECEnv``, the robots acting in turn): ``map_name`` (``"map1"`` or ``"map2"``), ``layout`` (your own
+layout text, replaces ``map_name``), ``robots`` (which robots exist; one robot gives its source task),
+``max_cycles`` (the step limit; ``max_steps`` is an alias), ``random_starts`` (each robot starts on a uniformly
+drawn floor cell from which its goal is reachable, other than its goal and the other robot's start, drawn with
+the env's seeded generator) and ``render_mode`` (``None``, ``"human"``: the ``"rgb_array"`` frame in a pygame
+window, drawn on every reset and step, ``"rgb_array"``: ``(16 H, 16 W, 3)`` ``uint8``, ``"ansi"``: the board as
+text).
 
 ``reset(options={"positions": {"robot_1": (row, col), ...}})`` puts the listed robots on the given floor cells
 (not on their own goal, not two on one cell); robots not listed start as usual. ``options={"random_starts": True}``
@@ -95,10 +98,13 @@ from typing import Any
 
 import numpy as np
 from gymnasium import logger, spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper
 
 from sb3_nsr.envs.grid_layout import Cell, cells_of, distance_map, move_table, read_grid
 from sb3_nsr.envs.grid_layout import EAST, MOVES, NORTH, SOUTH, STOP, WEST  # noqa: F401  (part of this API)
+from sb3_nsr.envs.rendering import HumanWindow
 
 ACTION_NAMES = ("North", "South", "East", "West", "Stop")
 
@@ -132,9 +138,11 @@ MAPS: dict[str, str] = {
         ###############
     """,
 }
-DEFAULT_MAX_STEPS: dict[str, int] = {"map1": 50, "map2": 100}
+DEFAULT_MAX_CYCLES: dict[str, int] = {"map1": 50, "map2": 100}
 
 CELL_PIXELS = 16
+# Longest side of the "human" window, at most: the frame is scaled up by a whole factor, so cells stay sharp.
+WINDOW_SIZE = 800
 _COLOURS = {
     "floor": (235, 235, 235),
     "wall": (40, 40, 40),
@@ -265,23 +273,26 @@ class GridWorldEnv(ParallelEnv):
     :param layout: your own layout text; when given it replaces ``map_name``
     :param robots: the robots that exist, a subset of ``("robot_1", "robot_2")`` (default both); with one robot
         the env is that robot's single-agent source task
-    :param max_steps: step limit (truncation); default 50 on ``map1``, 100 on ``map2``, and 4 times the
+    :param max_cycles: step limit (truncation); default 50 on ``map1``, 100 on ``map2``, and 4 times the
         largest BFS distance from a floor cell to a goal on a custom layout
     :param random_starts: draw each robot's start uniformly from the floor cells that reach its goal, other
         than its goal and the other robot's start (with the generator seeded by ``reset(seed=...)``)
-    :param render_mode: ``None``, ``"rgb_array"`` or ``"ansi"``
+    :param render_mode: ``None``, ``"human"``, ``"rgb_array"`` or ``"ansi"``
+    :param max_steps: alias of ``max_cycles``
     """
 
-    metadata = {"name": "gridworld_v0", "render_modes": ["rgb_array", "ansi"], "render_fps": 4}
+    metadata = {"name": "gridworld_v0", "render_modes": ["human", "rgb_array", "ansi"], "render_fps": 4}
 
     def __init__(
         self,
         map_name: str = "map1",
         layout: str | None = None,
         robots: tuple[str, ...] | None = None,
-        max_steps: int | None = None,
+        max_cycles: int | None = None,
         random_starts: bool = False,
         render_mode: str | None = None,
+        *,
+        max_steps: int | None = None,
     ) -> None:
         robots = ROBOTS if robots is None else (robots,) if isinstance(robots, str) else tuple(robots)
         unknown = [robot for robot in robots if robot not in ROBOTS]
@@ -310,14 +321,20 @@ class GridWorldEnv(ParallelEnv):
         }
         for dist in self._goal_distances.values():
             dist.setflags(write=False)
-        if max_steps is None:
+        if max_steps is not None:
+            if max_cycles is not None and max_cycles != max_steps:
+                raise ValueError(
+                    f"max_steps is an alias of max_cycles; got max_cycles={max_cycles}, max_steps={max_steps}"
+                )
+            max_cycles = max_steps
+        if max_cycles is None:
             if self.map_name is not None:
-                max_steps = DEFAULT_MAX_STEPS[self.map_name]
+                max_cycles = DEFAULT_MAX_CYCLES[self.map_name]
             else:
-                max_steps = 4 * max(int(dist.max()) for dist in self._goal_distances.values())
-        if operator.index(max_steps) < 1:
-            raise ValueError(f"max_steps must be a positive integer, got {max_steps}")
-        self.max_steps = int(max_steps)
+                max_cycles = 4 * max(int(dist.max()) for dist in self._goal_distances.values())
+        if operator.index(max_cycles) < 1:
+            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles}")
+        self.max_cycles = int(max_cycles)
 
         # Cells are flat indices row * W + col on the hot path (walls included, so that no lookup from a cell
         # to its index is needed); _next[cell][action] is the cell after the move, as python ints because
@@ -354,6 +371,12 @@ class GridWorldEnv(ParallelEnv):
         self._finished: dict[str, bool] = {}
         self._num_steps = 0
         self._rgb_background: np.ndarray | None = None
+        self._window = HumanWindow(self.metadata["name"], self.metadata["render_fps"], WINDOW_SIZE)
+
+    @property
+    def max_steps(self) -> int:
+        """Alias of :attr:`max_cycles`, the step limit."""
+        return self.max_cycles
 
     # ----------------------------------------------------------------------------------------- spaces
 
@@ -408,6 +431,8 @@ class GridWorldEnv(ParallelEnv):
         self._num_steps = 0
         self.agents = self.possible_agents[:]
         observations, infos = self._observe()
+        if self.render_mode == "human":
+            self.render()
         return observations, infos
 
     def _placed_positions(self, placed: dict[str, Any]) -> dict[str, int]:
@@ -471,12 +496,14 @@ class GridWorldEnv(ParallelEnv):
 
         self._num_steps += 1
         done = all(finished.values())
-        truncated = not done and self._num_steps >= self.max_steps
+        truncated = not done and self._num_steps >= self.max_cycles
         terminations = dict.fromkeys(self.agents, done)
         truncations = dict.fromkeys(self.agents, truncated)
         observations, infos = self._observe()
         if done or truncated:
             self.agents = []
+        if self.render_mode == "human":
+            self.render()
         return observations, rewards, terminations, truncations, infos
 
     def _observe(self) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
@@ -544,6 +571,9 @@ class GridWorldEnv(ParallelEnv):
             return None
         if self.render_mode == "ansi":
             return self._render_ansi()
+        if self.render_mode == "human":
+            self._window.show(self._render_rgb())
+            return None
         return self._render_rgb()
 
     def _render_ansi(self) -> str:
@@ -576,10 +606,17 @@ class GridWorldEnv(ParallelEnv):
             image[top : top + CELL_PIXELS - 2 * margin, left : left + CELL_PIXELS - 2 * margin] = _COLOURS[robot]
         return image
 
+
     def close(self) -> None:
-        pass
+        self._window.close()
 
 
 def parallel_env(*args: Any, **kwargs: Any) -> GridWorldEnv:
     """Build the grid world; the arguments go to :class:`GridWorldEnv` (``parallel_env("map2")`` works too)."""
     return GridWorldEnv(*args, **kwargs)
+
+
+def env(*args: Any, **kwargs: Any) -> AECEnv:
+    """Build the grid world as a PettingZoo ``AECEnv``; the arguments go to :class:`GridWorldEnv`."""
+    # parallel_to_aec already enforces the order of the AEC calls.
+    return AssertOutOfBoundsWrapper(parallel_to_aec(parallel_env(*args, **kwargs)))

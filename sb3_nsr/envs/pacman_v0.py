@@ -18,7 +18,7 @@ Rules
 * Pac-Man eats the pellet of the cell it ends the step on. When the last pellet is eaten every pellet comes
   back (except under Pac-Man): the ghosts' rewards ignore pellets, so ending the episode there would reward
   the ghosts for letting Pac-Man clear the maze.
-* Episode end: a capture terminates the episode for every ghost; otherwise ``max_steps`` steps truncate it
+* Episode end: a capture terminates the episode for every ghost; otherwise ``max_cycles`` steps truncate it
   (truncation, not termination, so value bootstrapping stays right).
 
 Rewards (every ghost, every step)
@@ -89,7 +89,10 @@ independently of the others; ``"ghosts"`` in ``options`` still wins. The ghost e
 (``hyperparams/dqn.yml``): from the layout's first ``G`` only, it learned a route rather than a chase, and it
 never caught Pac-Man from the second ghost's start (BENCHMARKS.md).
 
-Parameters: see :class:`PacManEnv`. Step limit: ``max_steps = 100`` by default. Measured on ``"maze1"``
+:func:`parallel_env` builds the task as a PettingZoo ``ParallelEnv``, :func:`env` as an ``AECEnv`` (the ghosts
+acting in turn); ``max_steps`` is an alias of the step limit ``max_cycles``.
+
+Parameters: see :class:`PacManEnv`. Step limit: ``max_cycles = 100`` by default. Measured on ``"maze1"``
 with the default scripted Pac-Man (1000 seeded episodes; "chasing" = every ghost steps along a shortest path
 to Pac-Man): one chasing ghost catches it in 100% of the episodes within 100 steps (96% within 50; median
 capture at step 25, mean return -15.5); two chasing ghosts in 100% (median step 15, mean return -7.8);
@@ -105,11 +108,14 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper
 
 from sb3_nsr.envs.grid_layout import cells_of, distance_matrix, floor_index, move_table, read_grid
 from sb3_nsr.envs.grid_layout import EAST, NORTH, SOUTH, STOP, WEST  # noqa: F401  (part of this API)
 from sb3_nsr.envs.opponents import shipped_policy
+from sb3_nsr.envs.rendering import HumanWindow
 
 # The shipped Pac-Man: trained on this id, see PacManPlayerEnv.
 PACMAN_ENV_ID = "PacManPlayer-v0"
@@ -118,6 +124,7 @@ _FAR = 1 << 14  # farther than any maze distance (int16 distances)
 
 CAPTURE_REWARD = 10.0
 STEP_REWARD = -1.0
+DEFAULT_MAX_CYCLES = 100
 
 # Our own layouts (not taken from any other Pac-Man project).
 MAZES: dict[str, str] = {
@@ -203,6 +210,12 @@ def parallel_env(**kwargs: Any) -> PacManEnv:
     return PacManEnv(**kwargs)
 
 
+def env(**kwargs: Any) -> AECEnv:
+    """Build the Pac-Man task as a PettingZoo ``AECEnv``; keyword arguments go to :class:`PacManEnv`."""
+    # parallel_to_aec already enforces the order of the AEC calls.
+    return AssertOutOfBoundsWrapper(parallel_to_aec(parallel_env(**kwargs)))
+
+
 class PacManEnv(ParallelEnv):
     """
     Ghosts that learn to catch Pac-Man (see the module docstring for the rules, rewards and channels).
@@ -210,7 +223,7 @@ class PacManEnv(ParallelEnv):
     :param maze: name of a built-in maze (``"maze1"``, ``"maze2"``), used when ``layout`` is ``None``
     :param layout: a maze as text (see the module docstring); overrides ``maze``
     :param num_ghosts: number of learning ghosts; ``1`` gives the single-ghost source task
-    :param max_steps: step limit; reaching it truncates the episode
+    :param max_cycles: step limit (default 100); reaching it truncates the episode
     :param pacman_policy: ``"dqn"`` (the shipped DQN Pac-Man), ``"scripted"``, ``"random"`` or a callable
         ``(pacman_observation, rng) -> int``
     :param pacman_speed: probability that Pac-Man moves on a step (otherwise it stays)
@@ -221,24 +234,28 @@ class PacManEnv(ParallelEnv):
         ghost of the team, seen from its own start.
     :param random_starts: start each ghost on a uniformly drawn floor cell other than Pac-Man's instead of
         its ``G`` (see the module docstring)
-    :param render_mode: ``None``, ``"rgb_array"`` or ``"ansi"``
+    :param render_mode: ``None``, ``"human"`` (the ``"rgb_array"`` image in a pygame window, drawn on every
+        reset and step), ``"rgb_array"`` or ``"ansi"``
+    :param max_steps: alias of ``max_cycles``
     """
 
     metadata = {
         "name": "pacman_v0",
-        "render_modes": ["rgb_array", "ansi"],
+        "render_modes": ["human", "rgb_array", "ansi"],
         "render_fps": 8,
         "is_parallelizable": True,
     }
 
     CELL_PIXELS = 8
+    # Longest side of the "human" window, at most: the image is scaled up by a whole factor, so cells stay sharp.
+    WINDOW_SIZE = 800
 
     def __init__(
         self,
         maze: str = "maze1",
         layout: str | None = None,
         num_ghosts: int = 2,
-        max_steps: int = 100,
+        max_cycles: int | None = None,
         pacman_policy: str | Callable[[np.ndarray, np.random.Generator], int] = "dqn",
         pacman_speed: float = 0.9,
         flee_radius: int = 2,
@@ -246,6 +263,8 @@ class PacManEnv(ParallelEnv):
         ghost_starts: Sequence[int] | None = None,
         random_starts: bool = False,
         render_mode: str | None = None,
+        *,
+        max_steps: int | None = None,
     ) -> None:
         if layout is None:
             if maze not in MAZES:
@@ -255,8 +274,16 @@ class PacManEnv(ParallelEnv):
             raise ValueError(f"Pac-Man layout must be a string, got {type(layout).__name__}")
         if int(num_ghosts) < 1:
             raise ValueError(f"num_ghosts must be at least 1, got {num_ghosts}")
-        if int(max_steps) < 1:
-            raise ValueError(f"max_steps must be at least 1, got {max_steps}")
+        if max_steps is not None:
+            if max_cycles is not None and max_cycles != max_steps:
+                raise ValueError(
+                    f"max_steps is an alias of max_cycles; got max_cycles={max_cycles}, max_steps={max_steps}"
+                )
+            max_cycles = max_steps
+        if max_cycles is None:
+            max_cycles = DEFAULT_MAX_CYCLES
+        if int(max_cycles) < 1:
+            raise ValueError(f"max_cycles must be at least 1, got {max_cycles}")
         if not 0.0 <= pacman_speed <= 1.0:
             raise ValueError(f"pacman_speed must be in [0, 1], got {pacman_speed}")
         if not 0.0 <= pacman_epsilon <= 1.0:
@@ -268,7 +295,7 @@ class PacManEnv(ParallelEnv):
 
         self.maze = _maze(layout)
         self.num_ghosts = int(num_ghosts)
-        self.max_steps = int(max_steps)
+        self.max_cycles = int(max_cycles)
         self.pacman_policy = pacman_policy
         self.pacman_speed = float(pacman_speed)
         self.flee_radius = int(flee_radius)
@@ -311,12 +338,18 @@ class PacManEnv(ParallelEnv):
         self._rng_buffer: list[float] = []
         self._rng_pos = 0
         self.np_random: np.random.Generator | None = None
+        self._window = HumanWindow(self.metadata["name"], self.metadata["render_fps"], self.WINDOW_SIZE)
 
         self.state_space = spaces.Box(0, 255, (3 + self.num_ghosts, h, w), dtype=np.uint8)
         self.pacman_observation_space = spaces.Box(0, 255, (4, h, w), dtype=np.uint8)
         if self.pacman_policy == "dqn":
             self.pacman_policy = shipped_policy(PACMAN_ENV_ID, normalize_images=True)
             self.pacman_policy.check_observation_space(self.pacman_observation_space, "pacman_policy='dqn'")
+
+    @property
+    def max_steps(self) -> int:
+        """Alias of :attr:`max_cycles`, the step limit."""
+        return self.max_cycles
 
     # ------------------------------------------------------------------ spaces
     @functools.lru_cache(maxsize=None)
@@ -469,7 +502,10 @@ class PacManEnv(ParallelEnv):
         self._captured = False
         self.pellets_eaten = 0
         self.agents = self.possible_agents[:]
-        return self._observe()
+        observations, infos = self._observe()
+        if self.render_mode == "human":
+            self.render()
+        return observations, infos
 
     def step(
         self, actions: dict[str, int]
@@ -518,7 +554,7 @@ class PacManEnv(ParallelEnv):
                 break
         self._captured = captured
         self._steps += 1
-        truncated = not captured and self._steps >= self.max_steps
+        truncated = not captured and self._steps >= self.max_cycles
 
         agents = self.possible_agents
         reward = CAPTURE_REWARD if captured else STEP_REWARD
@@ -528,6 +564,8 @@ class PacManEnv(ParallelEnv):
         obs, infos = self._observe()
         if captured or truncated:
             self.agents = []
+        if self.render_mode == "human":
+            self.render()
         return obs, rewards, terminations, truncations, infos
 
     # ------------------------------------------------------------------ rendering
@@ -541,7 +579,8 @@ class PacManEnv(ParallelEnv):
 
     def render(self) -> np.ndarray | str | None:
         """``"rgb_array"``: an (H*8, W*8, 3) uint8 image; ``"ansi"``: the maze as text (``P`` Pac-Man, digits
-        ghosts (the lowest index where several share a cell), ``X`` a ghost on Pac-Man)."""
+        ghosts (the lowest index where several share a cell), ``X`` a ghost on Pac-Man); ``"human"``: the image
+        shown in a pygame window, returns ``None``."""
         if self.render_mode is None:
             gymnasium.logger.warn("You are calling render() without specifying a render_mode.")
             return None
@@ -575,10 +614,14 @@ class PacManEnv(ParallelEnv):
         p = self._pac
         r, c = self._rows[p] * cs, self._cols[p] * cs
         big[r + 2 : r + cs - 2, c + 2 : c + cs - 2] = self._COLOURS["pacman"]
+        if self.render_mode == "human":
+            self._window.show(big)
+            return None
         return big
 
+
     def close(self) -> None:
-        pass
+        self._window.close()
 
 
 # ---------------------------------------------------------------------------------------------------- Pac-Man's task
@@ -619,7 +662,7 @@ class PacManPlayerEnv(gymnasium.Env):
     (the paper's Section 4.3 uses "a pre-trained pacman controller by Deep Q-Network").
 
     The world is a :class:`PacManEnv` inside, so the rules are exactly those of the team task (maze, moves,
-    capture, pellets coming back when the maze is cleared, ``max_steps`` truncation). In particular Pac-Man's
+    capture, pellets coming back when the maze is cleared, ``max_cycles`` truncation). In particular Pac-Man's
     slowness stays: on each step it moves only with probability ``pacman_speed`` (default 0.9, as in the team
     task), whatever action it chose, so that the DQN Pac-Man is trained under the same dynamics it will face
     among the learning ghosts.
@@ -643,7 +686,8 @@ class PacManPlayerEnv(gymnasium.Env):
     otherwise                   ``0``
     ==========================  ==========================================
 
-    An episode without capture is truncated (not terminated) after ``max_steps`` steps.
+    An episode without capture is truncated (not terminated) after ``max_cycles`` steps. At the end of an episode
+    ``info["is_success"]`` says whether Pac-Man was not caught (SB3's success key).
 
     Spaces: observation :meth:`PacManEnv.pacman_observation` (``Box(0, 255, (4, H, W), uint8)``: walls,
     pellets, Pac-Man, all ghosts), action ``Discrete(5)`` (``0 North, 1 South, 2 East, 3 West, 4 Stop``).
@@ -654,10 +698,11 @@ class PacManPlayerEnv(gymnasium.Env):
     :param layout: a maze as text (see the module docstring); overrides ``maze``
     :param num_ghosts: number of scripted ghosts
     :param ghost_epsilon: probability that a ghost takes a uniformly random action on a step
-    :param max_steps: step limit; reaching it truncates the episode
+    :param max_cycles: step limit (default 100); reaching it truncates the episode
     :param pacman_speed: probability that Pac-Man moves on a step (otherwise it stays)
     :param ghost_starts: start of each ghost among the layout's ``G`` cells (see :class:`PacManEnv`)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"ansi"``
+    :param max_steps: alias of ``max_cycles``
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 8}
@@ -668,10 +713,12 @@ class PacManPlayerEnv(gymnasium.Env):
         layout: str | None = None,
         num_ghosts: int = 2,
         ghost_epsilon: float = 0.5,
-        max_steps: int = 100,
+        max_cycles: int | None = None,
         pacman_speed: float = 0.9,
         ghost_starts: Sequence[int] | None = None,
         render_mode: str | None = None,
+        *,
+        max_steps: int | None = None,
     ) -> None:
         if not 0.0 <= ghost_epsilon <= 1.0:
             raise ValueError(f"ghost_epsilon must be in [0, 1], got {ghost_epsilon}")
@@ -680,11 +727,12 @@ class PacManPlayerEnv(gymnasium.Env):
             maze=maze,
             layout=layout,
             num_ghosts=num_ghosts,
-            max_steps=max_steps,
+            max_cycles=max_cycles,
             pacman_policy=self._pacman_action,
             pacman_speed=pacman_speed,
             ghost_starts=ghost_starts,
             render_mode=render_mode,
+            max_steps=max_steps,
         )
         self.ghost_epsilon = float(ghost_epsilon)
         self.render_mode = render_mode
@@ -721,7 +769,10 @@ class PacManPlayerEnv(gymnasium.Env):
         captured, truncated = bool(terminations[agent]), bool(truncations[agent])
         eaten = world.pellets_eaten - eaten
         reward = PELLET_REWARD * eaten + (CAUGHT_REWARD if captured else 0.0)
-        return world.pacman_observation(), float(reward), captured, truncated, {"pellets_eaten": world.pellets_eaten}
+        info: dict[str, Any] = {"pellets_eaten": world.pellets_eaten}
+        if captured or truncated:
+            info["is_success"] = not captured  # Pac-Man wins by lasting to the step limit (SB3's success key)
+        return world.pacman_observation(), float(reward), captured, truncated, info
 
     def render(self) -> np.ndarray | str | None:
         return self.world.render()

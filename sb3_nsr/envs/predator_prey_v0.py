@@ -67,6 +67,9 @@ at least ``min_start_distance`` from every adversary. Then the ``options`` given
 ``"adversary_pos"``, ``"adversary_vel"`` (shape ``(N, 2)``), ``"prey_pos"``, ``"prey_vel"`` (shape ``(2,)``),
 ``"obstacle_pos"`` (shape ``(L, 2)``); other keys are ignored.
 
+:func:`parallel_env` builds the task as a PettingZoo ``ParallelEnv``, :func:`env` as an ``AECEnv`` (the
+adversaries acting in turn); both take these parameters:
+
 :param num_adversaries: number of adversaries (learners); 1 gives the single-agent source task
 :param num_obstacles: number of obstacles
 :param max_cycles: step limit of an episode
@@ -75,7 +78,8 @@ at least ``min_start_distance`` from every adversary. Then the ``options`` given
     :func:`scripted_prey_action`), ``"random"``, or a callable
     ``(prey_observation: np.ndarray, rng: np.random.Generator) -> int``
 :param min_start_distance: the prey starts at least this far from every adversary (0 keeps mpe2's draw)
-:param render_mode: ``None`` or ``"rgb_array"`` (a 350 x 350 x 3 top view)
+:param render_mode: ``None``, ``"rgb_array"`` (a 350 x 350 x 3 top view) or ``"human"`` (that view in a pygame
+    window, drawn on every reset and step)
 """
 
 from __future__ import annotations
@@ -87,13 +91,15 @@ from typing import Any, Callable
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper
 
 from sb3_nsr.envs.opponents import shipped_policy
+from sb3_nsr.envs.rendering import HumanWindow
 
-# mpe2 imports pygame for its renderer; keep it quiet and headless (we draw with numpy).
+# mpe2 imports pygame for its renderer; keep it quiet (we draw with numpy).
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 from mpe2.simple_tag.simple_tag import Scenario  # noqa: E402
 
 # The shipped prey: trained on this id, see PreyEscapeEnv.
@@ -107,6 +113,8 @@ _MOVES = np.array([[0.0, 0.0], [-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]]
 _WALL_START = 0.7
 _WALL_GAIN = 10.0
 _RENDER_SIZE = 350
+# The "human" window shows the rendered view scaled up by a whole factor, to at most this size (mpe2's 700).
+_WINDOW_SIZE = 700
 # Finite bound of every observation / state component, so that Gymnasium's checker accepts the spaces. No entity
 # moves more than max_speed * dt = 0.13 per step, so from a start in [-1, 1]^2 even relative positions stay
 # inside for episodes of up to ~38,000 steps.
@@ -193,10 +201,15 @@ class PredatorPreyEnv(ParallelEnv):
     :param prey_policy: ``"dqn"`` (the shipped DQN prey), ``"scripted"``, ``"random"`` or a callable
         ``(prey_observation, rng) -> int``
     :param min_start_distance: the prey starts at least this far from every adversary
-    :param render_mode: ``None`` or ``"rgb_array"``
+    :param render_mode: ``None``, ``"human"`` or ``"rgb_array"``
     """
 
-    metadata = {"name": "predator_prey_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {
+        "name": "predator_prey_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -269,6 +282,7 @@ class PredatorPreyEnv(ParallelEnv):
             -_OBS_BOUND, _OBS_BOUND, shape=(4 + 2 * n_obs + 2 * _PREY_SEES,), dtype=np.float32
         )
         self._prey_slots = np.arange(_PREY_SEES) % n
+        self._window = HumanWindow(self.metadata["name"], self.metadata["render_fps"], _WINDOW_SIZE)
         if self._prey_mode == "dqn":
             self.prey_policy = shipped_policy(PREY_ENV_ID, normalize_images=False)
             self.prey_policy.check_observation_space(self.prey_observation_space, "prey_policy='dqn'")
@@ -315,6 +329,8 @@ class PredatorPreyEnv(ParallelEnv):
         self._t = 0
         self.agents = self.possible_agents[:]
         obs, local = self._observe()
+        if self.render_mode == "human":
+            self.render()
         return obs, {agent: {"local_obs": local[i]} for i, agent in enumerate(self.agents)}
 
     def step(self, actions: dict[str, int]) -> tuple[dict, dict, dict, dict, dict]:
@@ -341,6 +357,8 @@ class PredatorPreyEnv(ParallelEnv):
         infos = {agent: {"local_obs": local[i]} for i, agent in enumerate(self.agents)}
         if captured or truncated:
             self.agents = []
+        if self.render_mode == "human":
+            self.render()
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
@@ -373,10 +391,13 @@ class PredatorPreyEnv(ParallelEnv):
         if self.render_mode is None:
             gymnasium.logger.warn("You are calling render method without specifying any render mode.")
             return None
+        if self.render_mode == "human":
+            self._window.show(self._draw())
+            return None
         return self._draw()
 
     def close(self) -> None:
-        pass
+        self._window.close()
 
     # ------------------------------------------------------------------ internals
 
@@ -458,6 +479,7 @@ class PredatorPreyEnv(ParallelEnv):
             inside = (coords[:, None] - row) ** 2 + (coords[None, :] - col) ** 2 <= (radius * scale) ** 2
             image[inside] = color
         return image
+
 
 
 class PreyEscapeEnv(gymnasium.Env):
@@ -571,3 +593,9 @@ class PreyEscapeEnv(gymnasium.Env):
 def parallel_env(**kwargs: Any) -> PredatorPreyEnv:
     """Build the predator-prey task; keyword arguments go to :class:`PredatorPreyEnv`."""
     return PredatorPreyEnv(**kwargs)
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """Build the predator-prey task as a PettingZoo ``AECEnv``; keyword arguments go to :class:`PredatorPreyEnv`."""
+    # parallel_to_aec already enforces the order of the AEC calls.
+    return AssertOutOfBoundsWrapper(parallel_to_aec(parallel_env(**kwargs)))

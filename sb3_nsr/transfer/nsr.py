@@ -28,9 +28,8 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
 from torch import nn
 
-from wrappers import info_keys as keys
-
 from sb3_nsr.common.numpy_networks import NumpyNetwork
+from wrappers import info_keys as keys
 
 TARGETS = ("bootstrapped", "literal")
 
