@@ -2,55 +2,33 @@
 
 from __future__ import annotations
 
-from functools import cache
 from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecEnv
 
 import sb3_nsr  # noqa: F401  (registers the ids)
-from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
+from learners import (
+    ENV_ID,
+    LEARNING_MODE,
+    MODEL_LIST,
+    NSR_LEARNERS,
+    PHASE_STEPS,
+    TOTAL_STEPS,
+    TRANSFER_LEARNERS,
+    make_env,
+    small_kwargs,
+)  # fmt: skip
+from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.common.value_decomposition import ValueDecomposition
-from sb3_nsr.transfer.experts import expert_networks
 from wrappers import NSRRouter
 
-ENV_ID = "GridWorldMap1-v0"
 N_AGENTS = 2
-MODEL_LIST = [VDN, QMIX, DVFTVDN, DVFTQMIX, NSRVDN, NSRQMIX]
-DVFT_LEARNERS = [DVFTVDN, DVFTQMIX]
-NSR_LEARNERS = [NSRVDN, NSRQMIX]
-TRANSFER_LEARNERS = DVFT_LEARNERS + NSR_LEARNERS
-PHASE_STEPS = 100
-TOTAL_STEPS = 300
-#: The transfer phase each transfer learner starts in, and the router mode of its plain learning after it.
+#: The transfer phase each transfer learner starts in.
 FIRST_PHASE = {DVFTVDN: "pretrain", DVFTQMIX: "pretrain", NSRVDN: "nsr", NSRQMIX: "nsr"}
-LEARNING_MODE = {DVFTVDN: "team", DVFTQMIX: "team", NSRVDN: "route", NSRQMIX: "route"}
-
-
-def small_kwargs(model_class: type[ValueDecomposition], **overrides: Any) -> dict[str, Any]:
-    kwargs: dict[str, Any] = dict(learning_starts=50, buffer_size=500, batch_size=16, target_update_interval=100,
-                                  policy_kwargs=dict(net_arch=[16]), seed=0)  # fmt: skip
-    if model_class in DVFT_LEARNERS:
-        kwargs["pretrain_steps"] = PHASE_STEPS
-    if model_class in NSR_LEARNERS:
-        kwargs.update(nsr_steps=PHASE_STEPS, nsr_kwargs=dict(net_arch=[16], n_epochs=2))
-    return {**kwargs, **overrides}
-
-
-@cache
-def shipped_experts() -> tuple:
-    return tuple(expert_networks(ENV_ID))
-
-
-def make_env(model_class: type[ValueDecomposition], n_envs: int = 1, seed: int = 0) -> VecEnv:
-    if model_class not in TRANSFER_LEARNERS:
-        return make_vec_env(ENV_ID, n_envs, seed=seed)
-    return make_vec_env(ENV_ID, n_envs, seed=seed, wrapper_class=NSRRouter, wrapper_kwargs=dict(experts=shipped_experts()))
 
 
 def observation_batch(n: int = 10) -> dict[str, np.ndarray]:

@@ -14,24 +14,23 @@ import pytest
 import torch as th
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecEnv
 
 import sb3_nsr  # noqa: F401  (registers the ids)
-from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
+from learners import (
+    DVFT_LEARNERS,
+    ENV_ID,
+    LEARNING_MODE,
+    MODEL_LIST,
+    NSR_LEARNERS,
+    TOTAL_STEPS,
+    TRANSFER_LEARNERS,
+    make_env,
+    small_kwargs,
+)  # fmt: skip
+from sb3_nsr import QMIX, VDN
 from sb3_nsr.common.value_decomposition import ValueDecomposition
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, RoutedDictReplayBuffer
-from sb3_nsr.transfer.experts import expert_networks
-from wrappers import NSRRouter
 
-ENV_ID = "GridWorldMap1-v0"
-MODEL_LIST = [VDN, QMIX, DVFTVDN, DVFTQMIX, NSRVDN, NSRQMIX]
-DVFT_LEARNERS = [DVFTVDN, DVFTQMIX]
-NSR_LEARNERS = [NSRVDN, NSRQMIX]
-TRANSFER_LEARNERS = DVFT_LEARNERS + NSR_LEARNERS
-PHASE_STEPS = 100
-TOTAL_STEPS = 300
-LEARNING_MODE = {DVFTVDN: "team", DVFTQMIX: "team", NSRVDN: "route", NSRQMIX: "route"}
 #: Constructor arguments away from their defaults, per learner: all must come back from a saved model.
 SAVED_ARGUMENTS: dict[type, dict[str, Any]] = {
     model_class: dict(
@@ -39,7 +38,7 @@ SAVED_ARGUMENTS: dict[type, dict[str, Any]] = {
         **(dict(pretrain_steps=150, alpha=0.3, pretrain_epsilon=0.25) if model_class in DVFT_LEARNERS else {}),
         **(dict(nsr_steps=150, nsr_tau=2.5, n_step=2, delta=0.6, nsr_target="literal", routing_rule="per_agent",
                 nsr_kwargs=dict(net_arch=[8], n_epochs=3), nsr_reset_options=dict(random_starts=True),
-                nsr_bootstrap="executed") if model_class in NSR_LEARNERS else {}),
+                nsr_bootstrap="greedy") if model_class in NSR_LEARNERS else {}),
     )  # fmt: skip
     for model_class in MODEL_LIST
 }
@@ -56,25 +55,7 @@ BUFFER_CASES = [
 ]  # fmt: skip
 
 
-def small_kwargs(model_class: type[ValueDecomposition], **overrides: Any) -> dict[str, Any]:
-    kwargs: dict[str, Any] = dict(learning_starts=50, buffer_size=500, batch_size=16, target_update_interval=100,
-                                  policy_kwargs=dict(net_arch=[16]), seed=0)  # fmt: skip
-    if model_class in DVFT_LEARNERS:
-        kwargs["pretrain_steps"] = PHASE_STEPS
-    if model_class in NSR_LEARNERS:
-        kwargs.update(nsr_steps=PHASE_STEPS, nsr_kwargs=dict(net_arch=[16], n_epochs=2))
-    return {**kwargs, **overrides}
 
-
-@cache
-def shipped_experts() -> tuple:
-    return tuple(expert_networks(ENV_ID))
-
-
-def make_env(model_class: type[ValueDecomposition], n_envs: int = 1, seed: int = 0) -> VecEnv:
-    if model_class not in TRANSFER_LEARNERS:
-        return make_vec_env(ENV_ID, n_envs, seed=seed)
-    return make_vec_env(ENV_ID, n_envs, seed=seed, wrapper_class=NSRRouter, wrapper_kwargs=dict(experts=shipped_experts()))
 
 
 def trained_model(model_class: type[ValueDecomposition], **overrides: Any) -> ValueDecomposition:

@@ -34,6 +34,7 @@ import json
 import multiprocessing
 import os
 import platform
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,6 +103,8 @@ class Job:
     overrides: dict[str, Any]
     n_eval_episodes: int
     run_dir: str
+    #: ``--gym-packages`` and ``--layout``, imported first by the spawned worker
+    task_modules: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -109,8 +112,10 @@ def run_job(job: Job) -> dict[str, Any]:
     import torch as th
 
     from zoo.callbacks import RoutedEvalCallback
+    from zoo.user_tasks import import_task_modules
 
     th.set_num_threads(1)
+    import_task_modules(*job.task_modules)
     run_dir = Path(job.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     shipped = shipped_run(job.algo, job.env_id, job.seed, job.overrides)
@@ -140,6 +145,7 @@ def plan(
     out: Path,
     params: dict[str, Any] | None = None,
     algos: list[str] | None = None,
+    task_modules: tuple[tuple[str, ...], tuple[str, ...]] = ((), ()),
 ) -> list[Job]:
     """Every run of the suite, finished or not; ``params`` override every run's hyperparameters, ``algos`` keeps
     the runs of those algorithms only."""
@@ -153,7 +159,8 @@ def plan(
                 budget_overrides = SMALL_BUDGET if budget == "small" else {"n_timesteps": experiment.n_timesteps}
                 overrides = {**(params or {}), **variant, **budget_overrides}
                 run_dir = out / "runs" / experiment.name / label / f"seed_{seed}"
-                jobs.append(Job(experiment.name, label, algo, experiment.env_id, seed, overrides, n_episodes, str(run_dir)))
+                jobs.append(Job(experiment.name, label, algo, experiment.env_id, seed, overrides, n_episodes, str(run_dir),
+                                task_modules))  # fmt: skip
     return jobs
 
 
@@ -393,7 +400,9 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
 
 
 def main(argv: list[str] | None = None) -> int:
+    from zoo.hyperparams import UsageError
     from zoo.train import StoreDict
+    from zoo.user_tasks import add_task_arguments, import_task_modules
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--suite", choices=sorted(SUITES), default="paper")
@@ -406,7 +415,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
     parser.add_argument("--report-only", action="store_true", help="tables and figures of the finished runs")
     parser.add_argument("--threshold-from", type=Path, default=None, help="the folder whose best final returns set the thresholds")
+    add_task_arguments(parser)
     args = parser.parse_args(argv)
+    task_modules = (tuple(args.gym_packages), tuple(map(str, args.layout)))
+    try:
+        import_task_modules(*task_modules)  # algorithms a user registers (zoo.registry.register_algo) too
+    except UsageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
 
     experiments = SUITES[args.suite]
     if args.only:
@@ -418,7 +434,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if not args.report_only:
         log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
-        run_suite(plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos), args.workers, log)
+        jobs = plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos, task_modules)
+        run_suite(jobs, args.workers, log)
     path = report(args.suite, SUITES[args.suite], out, args.threshold_from)
     print(path.read_text())
     return 0
