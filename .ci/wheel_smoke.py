@@ -5,11 +5,11 @@ from pathlib import Path
 import gymnasium as gym
 
 import sb3_nsr
-from sb3_nsr.registration import opponent_ids, source_ids
+from sb3_nsr.registration import policy_ids
 
 assert Path.cwd().resolve() not in Path(sb3_nsr.__file__).resolve().parents, "run from outside the package"
 assert "site-packages" in sb3_nsr.__file__, f"not the installed wheel: {sb3_nsr.__file__}"
-for env_id in [*sb3_nsr.team_tasks(), *source_ids(), *opponent_ids()]:
+for env_id in [*sb3_nsr.team_tasks(), *policy_ids()]:
     env = gym.make(env_id)
     env.reset(seed=0)
     env.close()

@@ -158,3 +158,14 @@ def source_ids() -> tuple[str, ...]:
 def opponent_ids() -> tuple[str, ...]:
     """Every opponent id of a declared team task, in declaration order."""
     return tuple(dict.fromkeys(opponent for task in _TEAM_TASKS.values() for opponent in task.opponents))
+
+
+def policy_ids(team_ids: list[str] | None = None) -> tuple[str, ...]:
+    """
+    The ids of the policies these team tasks (by default every declared one) need, in training order: their
+    opponents first, since a source task may read an opponent's policy, then their source tasks.
+
+    :raises ValueError: an undeclared team id
+    """
+    tasks = [team_task(team_id) for team_id in team_ids] if team_ids else list(_TEAM_TASKS.values())
+    return tuple(dict.fromkeys([*(o for task in tasks for o in task.opponents), *(s for task in tasks for s in task.source_ids)]))

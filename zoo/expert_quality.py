@@ -21,10 +21,11 @@ from typing import Callable
 import gymnasium as gym
 import numpy as np
 
-import sb3_nsr
+import sb3_nsr  # noqa: F401  (declares the shipped tasks)
 from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0
 from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
 from sb3_nsr.envs.opponents import use_expert_dir
+from sb3_nsr.registration import policy_ids
 from zoo.hyperparams import UsageError
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
@@ -165,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         import_task_modules(args.gym_packages, args.layout)
-        teams = [sb3_nsr.team_task(team_id) for team_id in args.team] if args.team else list(sb3_nsr.team_tasks().values())
+        policies = policy_ids(args.team)
     except (UsageError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -175,7 +176,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.episodes} episodes per policy, seeds 0-{args.episodes - 1}\n")
     print("| task | trained DQN: success, mean length | scripted | random |")
     print("|---|---:|---:|---:|")
-    policies = dict.fromkeys([*(o for t in teams for o in t.opponents), *(s for t in teams for s in t.source_ids)])
     for env_id in policies:
         cells = []
         for policy in (shipped_policy(env_id), scripted_policy(env_id), random_policy(env_id)):
@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
                 cell += f", {result['mean_pellets']:.1f} pellets"
             cells.append(cell)
         print(f"| `{env_id}` | " + " | ".join(cells) + " |")
-    if "PacMan-v0" in {t.env_id for t in teams}:
+    if "PacManSingleGhost-v0" in policies:
         ghost_table(args.episodes)
     return 0
 

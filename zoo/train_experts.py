@@ -35,7 +35,7 @@ import gymnasium as gym
 import yaml
 
 from sb3_nsr.envs.opponents import model_path, shipped_expert_dir, use_expert_dir
-from sb3_nsr.registration import opponent_ids, source_ids, team_task, team_tasks
+from sb3_nsr.registration import opponent_ids, policy_ids, team_tasks
 from zoo.expert_quality import evaluate, shipped_policy
 from zoo.hyperparams import UsageError
 from zoo.user_tasks import add_task_arguments, import_task_modules
@@ -115,13 +115,10 @@ def selected(tasks: list[str] | None, teams: list[str] | None) -> list[str]:
     """``--tasks``, else what the ``--team`` tasks need (their opponents, then their sources), else every policy."""
     if tasks:
         return tasks
-    if teams:
-        try:
-            declared = [team_task(team_id) for team_id in teams]
-        except ValueError as error:
-            raise UsageError(str(error)) from None
-        return list(dict.fromkeys([*(o for t in declared for o in t.opponents), *(s for t in declared for s in t.source_ids)]))
-    return [*opponent_ids(), *source_ids()]
+    try:
+        return list(policy_ids(teams))
+    except ValueError as error:
+        raise UsageError(str(error)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         tasks = selected(args.tasks, args.team)
         unknown = [env_id for env_id in tasks if env_id not in gym.registry]
         if unknown:
-            raise UsageError(f"unknown env ids {unknown} (declared policies: {', '.join([*opponent_ids(), *source_ids()])})")
+            raise UsageError(f"unknown env ids {unknown} (declared policies: {', '.join(policy_ids())})")
         # The tasks trained and evaluated here read their opponents from --out.
         use_expert_dir(out)
         plan = stages(tasks, out)

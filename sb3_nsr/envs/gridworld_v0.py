@@ -606,7 +606,6 @@ class GridWorldEnv(ParallelEnv):
             image[top : top + CELL_PIXELS - 2 * margin, left : left + CELL_PIXELS - 2 * margin] = _COLOURS[robot]
         return image
 
-
     def close(self) -> None:
         self._window.close()
 

@@ -619,7 +619,6 @@ class PacManEnv(ParallelEnv):
             return None
         return big
 
-
     def close(self) -> None:
         self._window.close()
 

@@ -481,7 +481,6 @@ class PredatorPreyEnv(ParallelEnv):
         return image
 
 
-
 class PreyEscapeEnv(gymnasium.Env):
     """
     The prey's training task (id ``PredatorPreyEscape-v0``): the prey learns to escape scripted chasers.
