@@ -16,10 +16,10 @@ import sb3_nsr
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.envs import gridworld_v0
 from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
-from sb3_nsr.registration import opponent_ids, source_ids, team_task, team_tasks
+from sb3_nsr.registration import policy_ids, team_task, team_tasks
 from zoo.expert_quality import by_team_ghost_start, evaluate, shipped_policy
 
-SHIPPED = [*opponent_ids(), *source_ids()]
+SHIPPED = list(policy_ids())
 
 GRID_EXPERTS = [env_id for env_id in SHIPPED if env_id.startswith("GridWorld")]
 

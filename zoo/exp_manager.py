@@ -26,7 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from sb3_nsr.registration import opponent_ids, source_ids
+from sb3_nsr.registration import policy_ids
 from zoo import hyperparams as hp
 from zoo.callbacks import RoutedEvalCallback, TrialEvalCallback
 from zoo.hyperparams import UsageError
@@ -50,7 +50,7 @@ def check_env_id(env_id: str) -> None:
     import sb3_nsr
 
     if env_id not in gym.registry:
-        ours = [*sb3_nsr.team_tasks(), *source_ids(), *opponent_ids()]
+        ours = [*sb3_nsr.team_tasks(), *policy_ids()]
         raise UsageError(f"unknown env {env_id!r} (ours: {', '.join(ours)}; --gym-packages or --layout add yours)")
 
 
