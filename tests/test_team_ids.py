@@ -7,7 +7,7 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-import sb3_nsr  # noqa: F401
+import sb3_nsr
 from sb3_nsr.registration import source_ids, team_tasks
 from wrappers import JointEnv, SingleAgentEnv
 
@@ -63,3 +63,32 @@ def test_team_id_runs_random_steps_in_vec_env(env_id, vec_env_cls):
     assert obs["obs"].shape == (n_envs, *vec_env.observation_space["obs"].shape)
     assert episodes > 0
     vec_env.close()
+
+
+SMALL_MAP = """
+#######
+#1.#.2#
+#..D..#
+#b.#.a#
+#######
+"""
+
+
+def test_register_layout_declares_a_team_id_and_its_source_ids():
+    task = sb3_nsr.register_layout("TinyTest", SMALL_MAP)
+    assert (task.env_id, task.source_ids) == ("TinyTest-v0", ("TinyTestRobot1-v0", "TinyTestRobot2-v0"))
+    assert sb3_nsr.team_task("TinyTest-v0") is task and task.solved_return == 20.0
+    assert task.nsr_reset_options == {"random_starts": True}
+    assert gym.make("TinyTest-v0").unwrapped.parallel_env.layout.walls.shape == (5, 7)
+    assert gym.make("TinyTestRobot2-v0").unwrapped.parallel_env.possible_agents == ["robot_2"]
+    with pytest.raises(FileNotFoundError, match="No expert for robot_1: expected a DQN trained on TinyTestRobot1-v0"):
+        sb3_nsr.load_experts("TinyTest-v0")
+
+
+def test_a_declaration_names_what_it_misses():
+    with pytest.raises(ValueError, match=r"source ids \['NoSuchSource-v0'\] are not registered"):
+        sb3_nsr.register_team_task("Broken-v0", lambda: None, sources={"agent": "NoSuchSource-v0"})
+    with pytest.raises(ValueError, match="'Broken-v0' is not a declared team task"):
+        sb3_nsr.team_task("Broken-v0")
+    with pytest.raises(ValueError):
+        sb3_nsr.register_layout("NoDoorway", "#####\n#1.a#\n#####\n")
