@@ -153,3 +153,16 @@ def distance_matrix(table: np.ndarray, dtype: type = np.int16) -> np.ndarray:
     n = len(neighbours)
     # The reshape keeps the matrix square when there is no cell at all.
     return np.array([_bfs(neighbours, source) for source in range(n)], dtype=dtype).reshape(n, n)
+
+
+def max_cycles_alias(max_cycles: int | None, max_steps: int | None) -> int | None:
+    """
+    The step limit given as ``max_cycles`` (PettingZoo's name) or as ``max_steps`` (the grid tasks' first name).
+
+    :raises ValueError: both given, with different values
+    """
+    if max_steps is None:
+        return max_cycles
+    if max_cycles is not None and max_cycles != max_steps:
+        raise ValueError(f"max_steps is an alias of max_cycles; got max_cycles={max_cycles}, max_steps={max_steps}")
+    return max_steps

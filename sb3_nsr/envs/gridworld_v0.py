@@ -102,7 +102,7 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper
 
-from sb3_nsr.envs.grid_layout import Cell, cells_of, distance_map, move_table, read_grid
+from sb3_nsr.envs.grid_layout import Cell, cells_of, distance_map, max_cycles_alias, move_table, read_grid
 from sb3_nsr.envs.grid_layout import EAST, MOVES, NORTH, SOUTH, STOP, WEST  # noqa: F401  (part of this API)
 from sb3_nsr.envs.rendering import HumanWindow
 
@@ -321,12 +321,7 @@ class GridWorldEnv(ParallelEnv):
         }
         for dist in self._goal_distances.values():
             dist.setflags(write=False)
-        if max_steps is not None:
-            if max_cycles is not None and max_cycles != max_steps:
-                raise ValueError(
-                    f"max_steps is an alias of max_cycles; got max_cycles={max_cycles}, max_steps={max_steps}"
-                )
-            max_cycles = max_steps
+        max_cycles = max_cycles_alias(max_cycles, max_steps)
         if max_cycles is None:
             if self.map_name is not None:
                 max_cycles = DEFAULT_MAX_CYCLES[self.map_name]

@@ -112,7 +112,7 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper
 
-from sb3_nsr.envs.grid_layout import cells_of, distance_matrix, floor_index, move_table, read_grid
+from sb3_nsr.envs.grid_layout import cells_of, distance_matrix, floor_index, max_cycles_alias, move_table, read_grid
 from sb3_nsr.envs.grid_layout import EAST, NORTH, SOUTH, STOP, WEST  # noqa: F401  (part of this API)
 from sb3_nsr.envs.opponents import shipped_policy
 from sb3_nsr.envs.rendering import HumanWindow
@@ -274,12 +274,7 @@ class PacManEnv(ParallelEnv):
             raise ValueError(f"Pac-Man layout must be a string, got {type(layout).__name__}")
         if int(num_ghosts) < 1:
             raise ValueError(f"num_ghosts must be at least 1, got {num_ghosts}")
-        if max_steps is not None:
-            if max_cycles is not None and max_cycles != max_steps:
-                raise ValueError(
-                    f"max_steps is an alias of max_cycles; got max_cycles={max_cycles}, max_steps={max_steps}"
-                )
-            max_cycles = max_steps
+        max_cycles = max_cycles_alias(max_cycles, max_steps)
         if max_cycles is None:
             max_cycles = DEFAULT_MAX_CYCLES
         if int(max_cycles) < 1:
