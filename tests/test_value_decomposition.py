@@ -178,7 +178,88 @@ def test_qmix_mixer_options_from_policy_kwargs():
     model = QMIX("MlpPolicy", grid_team(), policy_kwargs=dict(mixer_kwargs=dict(embed_dim=8, hypernet_layers=1)), **SMALL)
     mixer = model.q_net.mixer
     state_dim = 5 * 7 * 11
-    assert isinstance(mixer.hyper_w_1, th.nn.Linear) and mixer.hyper_w_1.weight.shape == (2 * 8, state_dim)
+    # One-layer hypernetworks: V's hidden layer (8), W_1 (2 agents x 8), w_final (8) and b_1 (8) read the state.
+    assert mixer.state_in.weight.shape == (8 + 2 * 8 + 8 + 8, state_dim)
+    assert not hasattr(mixer, "w_1_out") and mixer.value_out.weight.shape == (1, 8)
+
+
+def separate_layout_mixer(n_agents: int, state_dim: int, embed: int, hidden: int) -> dict[str, th.Tensor]:
+    """The weights of a QMixer as saved before ``state_in``: one module per function of the state."""
+    generator = th.Generator().manual_seed(1)
+    shapes = {
+        "hyper_w_1.0": (hidden, state_dim), "hyper_w_1.2": (n_agents * embed, hidden),
+        "hyper_w_final.0": (hidden, state_dim), "hyper_w_final.2": (embed, hidden),
+        "hyper_b_1": (embed, state_dim), "state_value.0": (embed, state_dim), "state_value.2": (1, embed),
+    }  # fmt: skip
+    weights = {}
+    for name, shape in shapes.items():
+        weights[f"{name}.weight"], weights[f"{name}.bias"] = th.randn(shape, generator=generator), th.randn(shape[0], generator=generator)
+    return weights
+
+
+def test_qmix_mixer_saved_with_one_module_per_function_loads_as_the_formula():
+    n_agents, state_dim, embed, hidden = 3, 6, 4, 5
+    w = separate_layout_mixer(n_agents, state_dim, embed, hidden)
+    mixer = QMixer(n_agents, state_dim, embed_dim=embed, hypernet_embed_dim=hidden)
+    mixer.load_state_dict(dict(w))
+    q, s = th.randn(7, n_agents), th.randn(7, state_dim)
+    layer = lambda x, name: x @ w[f"{name}.weight"].T + w[f"{name}.bias"]  # noqa: E731
+    w_1 = layer(th.relu(layer(s, "hyper_w_1.0")), "hyper_w_1.2").abs().view(7, n_agents, embed)
+    hidden_layer = th.nn.functional.elu(th.einsum("ba,bae->be", q, w_1) + layer(s, "hyper_b_1"))
+    w_final = layer(th.relu(layer(s, "hyper_w_final.0")), "hyper_w_final.2").abs()
+    value = layer(th.relu(layer(s, "state_value.0")), "state_value.2")
+    expected = (hidden_layer * w_final).sum(dim=1, keepdim=True) + value
+    assert th.allclose(mixer(q, s), expected, atol=1e-5)
+
+
+def test_qmix_model_saved_with_the_separate_mixer_layout_loads_and_trains_on(tmp_path):
+    model = QMIX("MlpPolicy", grid_team(), seed=0, **SMALL)
+    model.learn(300)
+    params = model.get_parameters()
+    # Back to the layout before state_in: the mixers' weights, and the optimizer's moments in parameter order.
+    mixer = model.q_net.mixer
+    policy, optimizer = params["policy"], params["policy.optimizer"]
+    separate_names = {"hyper_w_1": "hyper_w_1.0", "hyper_w_final": "hyper_w_final.0", "state_value": "state_value.0", "hyper_b_1": "hyper_b_1"}
+    second = {"w_1_out": "hyper_w_1.2", "w_final_out": "hyper_w_final.2", "value_out": "state_value.2"}
+
+    def unpack(tensors: dict[str, th.Tensor], prefix: str) -> dict[str, th.Tensor]:
+        out = {name: value for name, value in tensors.items() if not name.startswith(prefix)}
+        for kind in ("weight", "bias"):
+            parts = tensors[f"{prefix}state_in.{kind}"].split(mixer.widths)
+            out.update({f"{prefix}{separate_names[name]}.{kind}": part for name, part in zip(mixer.layout, parts)})
+            out.update({f"{prefix}{old}.{kind}": tensors[f"{prefix}{new}.{kind}"] for new, old in second.items()})
+        return out
+
+    old_policy = unpack(unpack(policy, "q_net.mixer."), "q_net_target.mixer.")
+    online = [name for name, _ in model.q_net.named_parameters()]
+    moments = {key: {f"q_net.{name}": optimizer["state"][i][key] for i, name in enumerate(online)} for key in ("exp_avg", "exp_avg_sq")}
+    old_moments = {key: unpack(values, "q_net.mixer.") for key, values in moments.items()}
+    old_order = [name for name in old_policy if name.startswith("q_net.") and not name.startswith("q_net.mixer.")]
+    old_order += [f"q_net.mixer.{m}.{kind}" for m in ("hyper_w_1.0", "hyper_w_1.2", "hyper_w_final.0", "hyper_w_final.2",
+                                                      "hyper_b_1", "state_value.0", "state_value.2") for kind in ("weight", "bias")]  # fmt: skip
+    step = optimizer["state"][0]["step"]
+    old_optimizer = {
+        "state": {i: {"step": step, **{key: old_moments[key][name] for key in old_moments}} for i, name in enumerate(old_order)},
+        "param_groups": [{**optimizer["param_groups"][0], "params": list(range(len(old_order)))}],
+    }
+    assert "q_net.mixer.hyper_b_1.weight" in old_policy and len(old_order) == len(online) + 6
+
+    loaded = QMIX("MlpPolicy", grid_team(), seed=1, **SMALL)
+    loaded.set_parameters({"policy": old_policy, "policy.optimizer": old_optimizer})
+    for p, q in zip(model.policy.parameters(), loaded.policy.parameters()):
+        assert th.equal(p, q)
+    for state, loaded_state in zip(model.policy.optimizer.state.values(), loaded.policy.optimizer.state.values()):
+        assert all(th.equal(state[key], loaded_state[key]) for key in ("step", "exp_avg", "exp_avg_sq"))
+    loaded.learn(100)
+
+
+def test_nsr_qmix_of_the_paper_suite_loads_and_plays_its_episode():
+    """The suite's seed-0 grid model (saved before state_in) plays the episode of BENCHMARKS.md, Figure 6(b)."""
+    from zoo.similarity import greedy_episode, load_trained_agent
+
+    model = load_trained_agent("benchmarks/paper_full/runs/grid_map1/nsr_qmix/seed_0/model.zip")
+    episode = greedy_episode("GridWorldMap1-v0", None, model=model)
+    assert episode["team_return"] == 20 and len(episode["routed"]) == 15
 
 
 @pytest.mark.parametrize("algo", ALGOS)
@@ -225,7 +306,8 @@ def test_four_envs(algo):
 
 
 def agent_networks(share_parameters: bool, activation_fn: type[th.nn.Module] = th.nn.ReLU) -> AgentQNetworks:
-    """Two agents on 2x3 uint8 images, one with 3 actions and one with 5."""
+    """Two agents on 2x3 uint8 images, one with 3 actions and one with 5 (seeded: the tests must not depend on their order)."""
+    th.manual_seed(0)
     space = gym.spaces.Box(0, 255, (2, 3), dtype=np.uint8)
     return AgentQNetworks(space, np.array([3, 5]), FlattenExtractor, {}, [8, 8], activation_fn, share_parameters, True)
 

@@ -1,30 +1,36 @@
-"""Training throughput of the team learners, beside SB3's DQN, with where the time goes.
+"""Training throughput of the team learners: this checkout against an older one, in the same run.
 
-    python -m zoo.throughput [--steps 20000] [--rounds 3] [--compile]
+    python -m zoo.throughput [--baseline ff6a7fd] [--steps 20000] [--rounds 5]
+    python -m zoo.throughput --dqn [--steps 20000] [--rounds 3]
 
-Markdown tables, one torch thread, one process (the ones in ``BENCHMARKS.md``):
+Markdown tables, one torch thread per process (the ones in ``BENCHMARKS.md``).
 
-1. env steps per second, learning included, of VDN and QMIX on ``GridWorldMap1-v0`` and ``PredatorPrey-v0``
-   beside SB3's ``DQN`` on the matching source task, all with the same network (MLP 64-64), batch size
-   (32), train frequency (every 4 steps) and optimizer (Adam, fused), measured in one run: ``--rounds``
-   rounds of the three, one after another, so that a slow spell of a shared machine falls on all three of a
-   round; the table gives each learner's median and the median and range of the rounds' ratios;
-2. QMIX on ``PredatorPrey-v0`` at the reference implementation's sampling rate of 32 sampled transitions per
-   env step (``train_freq=25, batch_size=800``), against the task's own random-action step rate, with the
-   time split into acting, env, updates and the rest of SB3's loop, and the same loop without updates
-   (``gradient_steps=0``); what that leaves for the updates, against this core's matrix-product rate;
-3. with ``--compile``: the milliseconds of one VDN and QMIX update with the loss eager and through
-   ``torch.compile`` (Inductor's C++ backend; needs a C++ compiler).
+Against ``--baseline`` (a commit, extracted with ``git archive`` into ``.throughput/<commit>/``, or any
+checkout with ``--baseline-dir``), each measurement a fresh process of ``zoo/throughput_probe.py``, rounds in
+turns (baseline first in odd rounds, this checkout first in even ones), so that both sides share the
+machine's slow spells; the tables give each side's median and the median and range of the rounds' ratios:
+
+1. env steps per second of ``qmix`` and ``nsr_qmix`` learning ``GridWorldMap1-v0`` at their shipped
+   hyperparameters (the yaml entries, each checkout its own: 4 envs, batch 64, an update per env step of the
+   VecEnv); ``--steps`` steps each, so NSR-QMIX's first 10,000 are its NSR phase;
+2. milliseconds per update of ``qmix`` on ``PredatorPrey-v0`` at EPyMARL's sampling rate, 32 sampled
+   transitions per env step (one env, ``train_freq=25``, ``batch_size=800``).
+
+With ``--dqn``: VDN and QMIX beside SB3's DQN on the matching source task, all with an MLP 64-64, batch 32,
+train_freq 4 and Adam's fused kernel, in rounds of the three in one process.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
+import json
+import os
+import subprocess
+import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import DQN
@@ -33,24 +39,69 @@ from stable_baselines3.common.env_util import make_vec_env
 from torch.utils.flop_counter import FlopCounterMode
 
 from sb3_nsr import QMIX, VDN
+from zoo.throughput_probe import timed
 
+ROOT = Path(__file__).resolve().parent.parent
+PROBE = ROOT / "zoo" / "throughput_probe.py"
 PAIRS = {"GridWorldMap1-v0": "GridWorldMap1Robot1-v0", "PredatorPrey-v0": "PredatorPreySingle-v0"}
+#: What is compared against the baseline: a label, the probe's arguments and the measure read from its output.
+COMPARISONS = (
+    ("QMIX on `GridWorldMap1-v0`, shipped hyperparameters", ["--algo", "qmix", "--env", "GridWorldMap1-v0"], "steps_per_second"),
+    ("NSR-QMIX on `GridWorldMap1-v0`, shipped hyperparameters", ["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0"], "steps_per_second"),
+    ("QMIX on `PredatorPrey-v0`, batch 800 every 25 steps",
+     ["--algo", "qmix", "--env", "PredatorPrey-v0", "-params", "n_envs:1", "batch_size:800", "train_freq:25"], "update_ms"),
+)  # fmt: skip
 
 
-def timed(totals: dict[str, float], key: str, method):
-    """Wrap ``method`` so that the seconds spent inside it add up in ``totals[key]``."""
-
-    @functools.wraps(method)
-    def wrapper(*args, **kwargs):
-        start = time.perf_counter()
-        try:
-            return method(*args, **kwargs)
-        finally:
-            totals[key] += time.perf_counter() - start
-
-    return wrapper
+def extracted_checkout(commit: str) -> Path:
+    """``commit`` of this repository as files under ``.throughput/<commit>/`` (extracted once)."""
+    target = ROOT / ".throughput" / commit
+    if not (target / "sb3_nsr").is_dir():
+        target.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(target)], input=archive, check=True)
+    return target
 
 
+def probe(checkout: Path, probe_args: list[str], n_steps: int) -> dict[str, float]:
+    """One measurement of ``zoo/throughput_probe.py`` in a fresh process, with ``checkout`` first on the path."""
+    env = {**os.environ, "PYTHONPATH": str(checkout)}
+    command = [sys.executable, "-P", str(PROBE), *probe_args[:4], "--steps", str(n_steps), *probe_args[4:]]
+    result = subprocess.run(command, cwd=checkout, env=env, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} in {checkout} failed:\n{result.stderr[-3000:]}")
+    measured = json.loads(result.stdout.strip().splitlines()[-1])
+    if not Path(measured["checkout"]).resolve().is_relative_to(checkout.resolve()):
+        raise RuntimeError(f"the probe imported {measured['checkout']}, not the checkout {checkout}")
+    return measured
+
+
+def median_and_range(ratios: np.ndarray) -> str:
+    """The rounds' ratios as ``median (lowest-highest)``."""
+    return f"{np.median(ratios):.2f} ({ratios.min():.2f}-{ratios.max():.2f})"
+
+
+def compare_with_baseline(baseline: Path, label: str, n_steps: int, n_rounds: int) -> None:
+    print(f"This checkout against {label}: {n_steps} env steps per measurement, {n_rounds} rounds, one torch thread, "
+          "a fresh process per measurement\n")  # fmt: skip
+    print(f"| learner and setting | measure | {label} | this checkout | speed-up: median (range) of the rounds |")
+    print("|---|---|---:|---:|---:|")
+    for title, probe_args, measure in COMPARISONS:
+        values: dict[str, list[float]] = defaultdict(list)
+        for round_index in range(n_rounds):
+            sides = [("baseline", baseline), ("now", ROOT)]
+            for side, checkout in sides if round_index % 2 == 0 else sides[::-1]:
+                values[side].append(probe(checkout, probe_args, n_steps)[measure])
+        old, new = np.asarray(values["baseline"]), np.asarray(values["now"])
+        # Steps per second grow with speed, milliseconds per update shrink.
+        speedup = new / old if measure == "steps_per_second" else old / new
+        unit = "env steps/s" if measure == "steps_per_second" else "ms per update"
+        fmt = "{:,.0f}" if measure == "steps_per_second" else "{:.2f}"
+        print(f"| {title} | {unit} | {fmt.format(np.median(old))} | {fmt.format(np.median(new))} | {median_and_range(speedup)} |",
+              flush=True)  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------------------- --dqn
 def train_and_time(algo, env_id: str, n_steps: int, **kwargs) -> tuple[float, dict[str, float], BaseAlgorithm]:
     """Steps per second of ``algo`` learning ``n_steps`` on ``env_id``, the seconds spent per part, and the model."""
     totals: dict[str, float] = defaultdict(float)
@@ -72,119 +123,40 @@ def update_flops(model: BaseAlgorithm) -> int:
     return counter.get_total_flops()
 
 
-def matmul_gflops(rows: int, inner: int, cols: int, n_products: int = 200) -> float:
-    """This core's rate on one float32 product of a (rows, inner) by an (inner, cols) matrix, best of 5 timings."""
-    left, right = th.randn(rows, inner), th.randn(inner, cols)
-    best = float("inf")
-    for _ in range(5):
-        start = time.perf_counter()
-        for _ in range(n_products):
-            th.mm(left, right)
-        best = min(best, (time.perf_counter() - start) / n_products)
-    return 2 * rows * inner * cols / best / 1e9
-
-
-def median_and_range(ratios: np.ndarray) -> str:
-    """The rounds' ratios as ``median (lowest-highest)``."""
-    return f"{np.median(ratios):.2f} ({ratios.min():.2f}-{ratios.max():.2f})"
-
-
-def update_milliseconds(algo, env_id: str, compiled: bool, n_updates: int = 300, **kwargs) -> float:
-    """
-    Milliseconds per gradient step of ``algo`` on ``env_id`` after 2,000 steps of learning, with its loss
-    eager or through ``torch.compile`` (the first updates, where compilation happens, are not timed).
-    """
-    model = algo("MlpPolicy", make_vec_env(env_id, n_envs=1, seed=0), seed=0, **kwargs)
-    model.learn(2_000)
-    if compiled:
-        model.compute_loss = th.compile(model.compute_loss, dynamic=False)
-    model.train(20, model.batch_size)
-    start = time.perf_counter()
-    model.train(n_updates, model.batch_size)
-    return (time.perf_counter() - start) / n_updates * 1e3
-
-
-def random_steps_per_second(env_id: str, n_steps: int) -> float:
-    env = make_vec_env(env_id, n_envs=1, seed=0)
-    env.action_space.seed(0)
-    actions = [env.action_space.sample()[None] for _ in range(n_steps)]
-    env.reset()
-    start = time.perf_counter()
-    for action in actions:
-        env.step(action)
-    return n_steps / (time.perf_counter() - start)
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
-    parser.add_argument("--rounds", type=int, default=3, help="rounds of the VDN / QMIX / DQN measurements")
-    parser.add_argument("--compile", action="store_true", help="also time one update with torch.compile of the loss")
-    args = parser.parse_args()
+def compare_with_dqn(n_steps: int, n_rounds: int) -> None:
     th.set_num_threads(1)
-
     common = dict(learning_starts=1_000, batch_size=32, train_freq=4, policy_kwargs=dict(net_arch=[64, 64]))
-    print(f"Training throughput, {args.steps} env steps each, {args.rounds} rounds, 1 torch thread, n_envs=1 "
-          f"(MLP 64-64, batch 32, train_freq 4, learning_starts 1000)\n")
+    print(f"Training throughput beside DQN, {n_steps} env steps each, {n_rounds} rounds, 1 torch thread, n_envs=1 "
+          f"(MLP 64-64, batch 32, train_freq 4, learning_starts 1000)\n")  # fmt: skip
     print("| team task | VDN steps/s | QMIX steps/s | DQN steps/s (source task) | VDN / DQN | QMIX / DQN |")
     print("|---|---:|---:|---:|---:|---:|")
     # The team policies default to Adam's fused kernel; DQN gets the same optimizer for a fair comparison.
     dqn_kwargs = {**common, "policy_kwargs": {**common["policy_kwargs"], "optimizer_kwargs": {"fused": True}}}
     for team_id, source_id in PAIRS.items():
         rates = defaultdict(list)
-        for _ in range(args.rounds):
-            rates["VDN"].append(train_and_time(VDN, team_id, args.steps, **common)[0])
-            rates["QMIX"].append(train_and_time(QMIX, team_id, args.steps, **common)[0])
-            rates["DQN"].append(train_and_time(DQN, source_id, args.steps, **dqn_kwargs)[0])
+        for _ in range(n_rounds):
+            rates["VDN"].append(train_and_time(VDN, team_id, n_steps, **common)[0])
+            rates["QMIX"].append(train_and_time(QMIX, team_id, n_steps, **common)[0])
+            rates["DQN"].append(train_and_time(DQN, source_id, n_steps, **dqn_kwargs)[0])
         vdn, qmix, dqn = (float(np.median(rates[name])) for name in ("VDN", "QMIX", "DQN"))
-        ratios = {name: np.divide(rates[name], rates["DQN"]) for name in ("VDN", "QMIX")}
-        spread = {name: median_and_range(r) for name, r in ratios.items()}
+        spread = {name: median_and_range(np.divide(rates[name], rates["DQN"])) for name in ("VDN", "QMIX")}
         print(f"| `{team_id}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{source_id}`) | {spread['VDN']} | {spread['QMIX']} |")
 
-    # At the reference's sampling rate, against the task's random-action rate and against the same loop with
-    # gradient_steps=0, which acts greedily (after learning_starts) but never updates: what that loop costs is
-    # what no update, however fast, can win back. Rounds again, for the machine's slow spells.
-    env_id = "PredatorPrey-v0"
-    reference = dict(learning_starts=1_000, batch_size=800, train_freq=25, policy_kwargs=dict(net_arch=[64, 64]))
-    measured = defaultdict(list)
-    for _ in range(args.rounds):
-        measured["random"].append(random_steps_per_second(env_id, args.steps))
-        rate, parts, model = train_and_time(QMIX, env_id, args.steps, **reference)
-        measured["training"].append(rate)
-        for key in ("acting", "env", "updates"):
-            measured[key].append(parts[key] / parts["total"])
-        measured["rest"].append(1 - sum(measured[key][-1] for key in ("acting", "env", "updates")))
-        measured["no updates"].append(train_and_time(QMIX, env_id, args.steps, **{**reference, "gradient_steps": 0})[0])
-    median = {key: float(np.median(values)) for key, values in measured.items()}
-    ratio = {key: np.divide(measured[key], measured["random"]) for key in ("training", "no updates")}
-    spread = {key: median_and_range(r) for key, r in ratio.items()}
-    print(f"\nQMIX on `{env_id}` at 32 sampled transitions per env step (train_freq 25, batch 800), {args.rounds} rounds:\n")
-    print("| random-action env steps/s | QMIX training steps/s | ratio | acting | env | updates | rest of SB3's loop "
-          "| without updates, steps/s | ratio |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    shares = " | ".join(f"{100 * median[key]:.0f}%" for key in ("acting", "env", "updates", "rest"))
-    print(f"| {median['random']:,.0f} | {median['training']:,.0f} | {spread['training']} | {shares} | "
-          f"{median['no updates']:,.0f} | {spread['no updates']} |")
 
-    budget_us = 2e6 / np.asarray(measured["random"])  # a step's time at 0.5x the random-action rate
-    loop_us = 1e6 / np.asarray(measured["no updates"])
-    left_ms = float(np.median(budget_us - loop_us)) * reference["train_freq"] / 1e3
-    flops = update_flops(model)
-    rows, width = reference["batch_size"] * model.action_space.nvec.size, reference["policy_kwargs"]["net_arch"][0]
-    needed = f"would need {flops / left_ms / 1e6:,.0f} GFLOP/s" if left_ms > 0 else "have no time left at all"
-    print(f"\nAt 0.5x the random-action rate a step may take {np.median(budget_us):.0f} us; the loop without updates "
-          f"takes {np.median(loop_us):.0f} us (medians). That leaves {left_ms:.2f} ms (median of the rounds) for each "
-          f"update of {reference['batch_size']} transitions. Its matrix products ({flops / 1e6:.0f} MFLOP, counted by "
-          f"torch) {needed}; this core does {matmul_gflops(rows, width, width):.0f} GFLOP/s on the "
-          f"update's largest product ({rows} x {width} by {width} x {width}, float32).")
-
-    if args.compile:
-        print("\nMilliseconds per update (batch 32), the loss eager or through `torch.compile`:\n")
-        print("| team task | VDN eager | VDN compiled | QMIX eager | QMIX compiled |")
-        print("|---|---:|---:|---:|---:|")
-        for team_id in PAIRS:
-            times = [update_milliseconds(algo, team_id, compiled, **common) for algo in (VDN, QMIX) for compiled in (False, True)]
-            print(f"| `{team_id}` | " + " | ".join(f"{t:.2f}" for t in times) + " |")
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of the measurements")
+    parser.add_argument("--baseline", default="ff6a7fd", help="commit to compare with (git archive of this repository)")
+    parser.add_argument("--baseline-dir", type=Path, default=None, help="a checkout to compare with, instead of --baseline")
+    parser.add_argument("--dqn", action="store_true", help="measure VDN and QMIX beside SB3's DQN instead")
+    args = parser.parse_args()
+    if args.dqn:
+        compare_with_dqn(args.steps, args.rounds)
+        return
+    baseline = args.baseline_dir or extracted_checkout(args.baseline)
+    label = f"`{args.baseline_dir}`" if args.baseline_dir else f"commit {args.baseline}"
+    compare_with_baseline(baseline, label, args.steps, args.rounds)
 
 
 if __name__ == "__main__":

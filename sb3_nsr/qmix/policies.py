@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch as th
 from torch import nn
 from torch.nn import functional as F
@@ -23,6 +25,13 @@ class QMixer(nn.Module):
     ``Q_tot = w_2(s)^T elu(W_1(s)^T q + b_1(s)) + V(s)`` with ``W_1, w_2 >= 0`` (absolute values of the
     hypernetworks' outputs), so ``dQ_tot / dQ_i >= 0``: each agent's greedy action is the team's.
 
+    The four functions of the state (the hypernetworks of ``W_1``, ``w_2`` and ``b_1``, and ``V``) each begin
+    with a linear layer of the state. ``state_in`` holds those four layers side by side, the columns that a
+    ReLU follows first, so that the state, the widest input of an update on image tasks, goes through one
+    matrix product instead of four, forward and backward (``BENCHMARKS.md``, "Speed"). ``w_1_out``,
+    ``w_final_out`` (two-layer hypernetworks) and ``value_out`` are the second layers. Models saved with one
+    module per function, before this layout, load as they were.
+
     :param n_agents: number of agents
     :param state_dim: size of the flattened global state
     :param embed_dim: width of the mixing layer (EPyMARL: 32)
@@ -41,17 +50,72 @@ class QMixer(nn.Module):
         super().__init__()
         self.n_agents = n_agents
         self.embed_dim = embed_dim
-        self.hyper_w_1 = _hypernetwork(state_dim, n_agents * embed_dim, hypernet_layers, hypernet_embed_dim)
-        self.hyper_w_final = _hypernetwork(state_dim, embed_dim, hypernet_layers, hypernet_embed_dim)
-        self.hyper_b_1 = nn.Linear(state_dim, embed_dim)
-        self.state_value = nn.Sequential(nn.Linear(state_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, 1))
+        self.two_layer_hypernets = hypernet_layers == 2
+        # One module per function first, built in the order of the layout before state_in, so that a seed
+        # gives the initial weights it gave then; their first layers are then packed into state_in.
+        separate = {
+            "hyper_w_1": _hypernetwork(state_dim, n_agents * embed_dim, hypernet_layers, hypernet_embed_dim),
+            "hyper_w_final": _hypernetwork(state_dim, embed_dim, hypernet_layers, hypernet_embed_dim),
+            "hyper_b_1": nn.Linear(state_dim, embed_dim),
+            "state_value": nn.Sequential(nn.Linear(state_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, 1)),
+        }
+        self.layout = state_in_layout(self.two_layer_hypernets)
+        first = [_first_layer(separate[name]) for name in self.layout]
+        self.widths = [layer.out_features for layer in first]
+        self.n_relu_columns = sum(self.widths[:3] if self.two_layer_hypernets else self.widths[:1])
+        self.state_in = nn.Linear(state_dim, sum(self.widths))
+        with th.no_grad():
+            self.state_in.weight.copy_(th.cat([layer.weight for layer in first]))
+            self.state_in.bias.copy_(th.cat([layer.bias for layer in first]))
+        if self.two_layer_hypernets:
+            self.w_1_out, self.w_final_out = separate["hyper_w_1"][2], separate["hyper_w_final"][2]
+        self.value_out = separate["state_value"][2]
 
     def forward(self, agent_values: th.Tensor, state: th.Tensor) -> th.Tensor:
+        features = self.state_in(state)
+        activated = F.relu(features[:, : self.n_relu_columns])
+        if self.two_layer_hypernets:
+            w_1, w_final, value = activated.split(self.widths[:3], dim=1)
+            w_1, w_final, b_1 = self.w_1_out(w_1), self.w_final_out(w_final), features[:, self.n_relu_columns :]
+        else:
+            value = activated
+            w_1, w_final, b_1 = features[:, self.n_relu_columns :].split(self.widths[1:], dim=1)
         # Products of a few agents by a few weights: broadcasting beats ``bmm`` on such tiny matrices.
-        w_1 = self.hyper_w_1(state).abs().view(-1, self.n_agents, self.embed_dim)
-        hidden = F.elu((agent_values.unsqueeze(2) * w_1).sum(dim=1) + self.hyper_b_1(state))
-        w_final = self.hyper_w_final(state).abs()
-        return (hidden * w_final).sum(dim=1, keepdim=True) + self.state_value(state)
+        w_1 = w_1.abs().view(-1, self.n_agents, self.embed_dim)
+        hidden = F.elu((agent_values.unsqueeze(2) * w_1).sum(dim=1) + b_1)
+        return (hidden * w_final.abs()).sum(dim=1, keepdim=True) + self.value_out(value)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        if f"{prefix}hyper_b_1.weight" in state_dict:
+            pack_separate_layout(state_dict, prefix)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
+
+def state_in_layout(two_layer_hypernets: bool) -> tuple[str, ...]:
+    """The functions of the state in the column order of ``QMixer.state_in``: those a ReLU follows first."""
+    if two_layer_hypernets:
+        return ("hyper_w_1", "hyper_w_final", "state_value", "hyper_b_1")
+    return ("state_value", "hyper_w_1", "hyper_w_final", "hyper_b_1")
+
+
+def _first_layer(module: nn.Module) -> nn.Linear:
+    return module if isinstance(module, nn.Linear) else module[0]
+
+
+def pack_separate_layout(state_dict: dict[str, th.Tensor], prefix: str = "") -> None:
+    """Rewrite, in place, the weights of a :class:`QMixer` saved with one module per function of the state."""
+    two_layers = f"{prefix}hyper_w_1.0.weight" in state_dict
+    first = {name: f"{prefix}{name}." for name in ("hyper_w_1", "hyper_w_final", "hyper_b_1")}
+    if two_layers:
+        first.update({name: f"{prefix}{name}.0." for name in ("hyper_w_1", "hyper_w_final")})
+    first["state_value"] = f"{prefix}state_value.0."
+    second = {"state_value.2": "value_out"}
+    if two_layers:
+        second.update({"hyper_w_1.2": "w_1_out", "hyper_w_final.2": "w_final_out"})
+    for kind in ("weight", "bias"):
+        state_dict[f"{prefix}state_in.{kind}"] = th.cat([state_dict.pop(first[name] + kind) for name in state_in_layout(two_layers)])
+        for old, new in second.items():
+            state_dict[f"{prefix}{new}.{kind}"] = state_dict.pop(f"{prefix}{old}.{kind}")
 
 
 class QMIXPolicy(TeamQPolicy):
@@ -59,6 +123,48 @@ class QMIXPolicy(TeamQPolicy):
     Mixer options (``embed_dim``, ``hypernet_layers``, ``hypernet_embed_dim``) go in ``mixer_kwargs``."""
 
     mixer_class = QMixer
+
+    @staticmethod
+    def upgrade_saved_parameters(params: dict[str, Any]) -> None:
+        """
+        Rewrite, in place, the saved parameters of a model whose mixers have one module per function of the
+        state (:func:`pack_separate_layout`): the online and target mixers, and the optimizer's state of each
+        online parameter, packed the way the parameters are.
+        """
+        policy = params.get("policy", {})
+        if "q_net.mixer.hyper_b_1.weight" not in policy:
+            return
+        agents = [name for name in policy if name.startswith("q_net.") and not name.startswith("q_net.mixer.")]
+        old_names = agents + [name for name in _SEPARATE_MIXER_ORDER if name in policy]
+        for prefix in ("q_net.mixer.", "q_net_target.mixer."):
+            pack_separate_layout(policy, prefix)
+        new_names = agents + [name for name in _MIXER_ORDER if name in policy]
+        optimizer = params.get("policy.optimizer")
+        if optimizer is None or not optimizer["state"]:
+            return
+        old_state = [optimizer["state"][index] for index in optimizer["param_groups"][0]["params"]]
+        new_state = {name: {} for name in new_names}
+        for key, value in old_state[0].items():
+            if isinstance(value, th.Tensor) and value.ndim > 0:  # per-element state (Adam's moments): packed
+                moments = {name: state[key] for name, state in zip(old_names, old_state)}
+                pack_separate_layout(moments, "q_net.mixer.")
+                for name in new_names:
+                    new_state[name][key] = moments[name]
+            else:  # per-parameter state (Adam's step count): the same for all
+                for name in new_names:
+                    new_state[name][key] = value
+        optimizer["state"] = dict(enumerate(new_state.values()))
+        optimizer["param_groups"][0]["params"] = list(range(len(new_names)))
+
+
+#: The order of a QMixer's parameters (that of ``parameters()``, which the optimizer's state follows), and before state_in.
+_MIXER_ORDER = [f"q_net.mixer.{module}.{kind}" for module in ("state_in", "w_1_out", "w_final_out", "value_out") for kind in ("weight", "bias")]
+_SEPARATE_MIXER_ORDER = [
+    f"q_net.mixer.{module}.{kind}"
+    for module in ("hyper_w_1", "hyper_w_1.0", "hyper_w_1.2", "hyper_w_final", "hyper_w_final.0", "hyper_w_final.2",
+                   "hyper_b_1", "state_value.0", "state_value.2")
+    for kind in ("weight", "bias")
+]  # fmt: skip
 
 
 MlpPolicy = QMIXPolicy

@@ -1,0 +1,77 @@
+"""Time one learner of whichever sb3-nsr checkout is first on ``sys.path``; prints one line of JSON.
+
+    PYTHONPATH=CHECKOUT python -P zoo/throughput_probe.py --algo qmix --env GridWorldMap1-v0 --steps 20000
+
+(``-P``: the folder of this file must not come first on ``sys.path``, where ``zoo/hyperparams.py`` would hide the
+``hyperparams`` package.) ``zoo.throughput`` runs this file against the working tree and against an older commit, in turns, so that both
+are timed in the same minutes of the machine. It uses only what every checkout since the zoo's first release
+has: ``zoo.train.get_parser`` and ``zoo.exp_manager.ExperimentManager``, so each checkout builds the learner from
+its own yaml entry (``-params`` overrides it), as ``python -m zoo.train`` would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import time
+
+
+def timed(totals: dict[str, float], key: str, method):
+    """Wrap ``method`` so that the seconds spent inside it add up in ``totals[key]``."""
+
+    @functools.wraps(method)
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return method(*args, **kwargs)
+        finally:
+            totals[key] += time.perf_counter() - start
+
+    return wrapper
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--algo", required=True)
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--steps", type=int, required=True, help="env steps of learning, timed")
+    parser.add_argument("-params", "--hyperparams", nargs="*", default=[], help="k:v overrides of the yaml entry")
+    args = parser.parse_args()
+
+    import torch as th
+
+    import sb3_nsr
+    from zoo.exp_manager import ExperimentManager
+    from zoo.train import get_parser
+
+    th.set_num_threads(1)
+    train_args = ["--algo", args.algo, "--env", args.env, "--seed", "0", "--eval-freq", "-1", "-v", "0"]
+    if args.hyperparams:
+        train_args += ["-params", *args.hyperparams]
+    manager = ExperimentManager(get_parser().parse_args(train_args))
+    manager.setup()
+    model = manager._new_model(manager.create_envs(manager.n_envs))
+    totals = {"updates": 0.0}
+    n_updates = [0]
+    train = model.train
+
+    def counted_train(gradient_steps: int, *train_args, **kwargs):
+        n_updates[0] += gradient_steps
+        return train(gradient_steps, *train_args, **kwargs)
+
+    model.train = timed(totals, "updates", counted_train)
+    start = time.perf_counter()
+    model.learn(args.steps)
+    seconds = time.perf_counter() - start
+    print(json.dumps({
+        "checkout": sb3_nsr.__file__,
+        "steps_per_second": args.steps / seconds,
+        "update_ms": 1e3 * totals["updates"] / max(n_updates[0], 1),
+        "n_updates": n_updates[0],
+        "seconds": seconds,
+    }))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
