@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import sb3_nsr  # noqa: F401
 from sb3_nsr import QMIX, VDN
 from sb3_nsr.common.policies import AgentQNetworks
-from sb3_nsr.common.torch_layers import SmallCNN
+from sb3_nsr.common.torch_layers import SmallCNN, StackedMLP
 from sb3_nsr.envs import gridworld_v0, predator_prey_v0
 from sb3_nsr.qmix.policies import QMixer
 from sb3_nsr.vdn.policies import VDNMixer
@@ -183,6 +183,16 @@ def test_qmix_mixer_options_from_policy_kwargs():
     assert not hasattr(mixer, "w_1_out") and mixer.value_out.weight.shape == (1, 8)
 
 
+def test_stacked_mlp_equals_its_networks_one_by_one():
+    th.manual_seed(0)
+    mlps = [th.nn.Sequential(th.nn.Linear(6, 4), th.nn.Tanh(), th.nn.Linear(4, 3)) for _ in range(3)]
+    stacked = StackedMLP(mlps)
+    inputs = th.randn(3, 5, 6)
+    expected = th.stack([mlp(x) for mlp, x in zip(mlps, inputs)])
+    assert th.allclose(stacked(inputs), expected, atol=1e-6)
+    assert th.equal(stacked.network_weights(1)["1.weight"], mlps[1][2].weight)
+
+
 def separate_layout_mixer(n_agents: int, state_dim: int, embed: int, hidden: int) -> dict[str, th.Tensor]:
     """The weights of a QMixer as saved before ``state_in``: one module per function of the state."""
     generator = th.Generator().manual_seed(1)
@@ -212,39 +222,50 @@ def test_qmix_mixer_saved_with_one_module_per_function_loads_as_the_formula():
     assert th.allclose(mixer(q, s), expected, atol=1e-5)
 
 
-def test_qmix_model_saved_with_the_separate_mixer_layout_loads_and_trains_on(tmp_path):
-    model = QMIX("MlpPolicy", grid_team(), seed=0, **SMALL)
+def older_layout(tensors: dict[str, th.Tensor], model: QMIX, prefix: str) -> dict[str, th.Tensor]:
+    """
+    ``tensors`` (named like ``model.policy``'s parameters) in the layout of the networks before StackedMLP and
+    QMixer.state_in: one Sequential per agent, one module per function of the state, in registration order.
+    """
+    agents, mixer = model.q_net.agents, model.q_net.mixer
+    older = {name: value for name, value in tensors.items() if not name.startswith(prefix)}
+    for i in range(agents.n_agents):
+        for j in range(len(agents.heads.weights)):  # create_mlp: Linear, activation, Linear, ...
+            older[f"{prefix}agents.heads.{i}.{2 * j}.weight"] = tensors[f"{prefix}agents.heads.weights.{j}"][i]
+            older[f"{prefix}agents.heads.{i}.{2 * j}.bias"] = tensors[f"{prefix}agents.heads.biases.{j}"][i]
+    first = dict(zip(mixer.layout, zip(*(tensors[f"{prefix}mixer.state_in.{kind}"].split(mixer.widths) for kind in ("weight", "bias")))))
+    second = {"hyper_w_1": "w_1_out", "hyper_w_final": "w_final_out", "state_value": "value_out"}
+    for name in ("hyper_w_1", "hyper_w_final", "hyper_b_1", "state_value"):
+        layers = [(f"{name}.0", first[name]), (f"{name}.2", None)] if name in second else [(name, first[name])]
+        for module, weights in layers:
+            weights = weights or tuple(tensors[f"{prefix}mixer.{second[name]}.{kind}"] for kind in ("weight", "bias"))
+            older[f"{prefix}mixer.{module}.weight"], older[f"{prefix}mixer.{module}.bias"] = weights
+    return older
+
+
+def test_qmix_model_saved_with_the_older_network_layout_loads_and_trains_on():
+    model = QMIX("MlpPolicy", grid_team(), seed=0, policy_kwargs=dict(share_parameters=False), **SMALL)
     model.learn(300)
     params = model.get_parameters()
-    # Back to the layout before state_in: the mixers' weights, and the optimizer's moments in parameter order.
-    mixer = model.q_net.mixer
     policy, optimizer = params["policy"], params["policy.optimizer"]
-    separate_names = {"hyper_w_1": "hyper_w_1.0", "hyper_w_final": "hyper_w_final.0", "state_value": "state_value.0", "hyper_b_1": "hyper_b_1"}
-    second = {"w_1_out": "hyper_w_1.2", "w_final_out": "hyper_w_final.2", "value_out": "state_value.2"}
-
-    def unpack(tensors: dict[str, th.Tensor], prefix: str) -> dict[str, th.Tensor]:
-        out = {name: value for name, value in tensors.items() if not name.startswith(prefix)}
-        for kind in ("weight", "bias"):
-            parts = tensors[f"{prefix}state_in.{kind}"].split(mixer.widths)
-            out.update({f"{prefix}{separate_names[name]}.{kind}": part for name, part in zip(mixer.layout, parts)})
-            out.update({f"{prefix}{old}.{kind}": tensors[f"{prefix}{new}.{kind}"] for new, old in second.items()})
-        return out
-
-    old_policy = unpack(unpack(policy, "q_net.mixer."), "q_net_target.mixer.")
-    online = [name for name, _ in model.q_net.named_parameters()]
-    moments = {key: {f"q_net.{name}": optimizer["state"][i][key] for i, name in enumerate(online)} for key in ("exp_avg", "exp_avg_sq")}
-    old_moments = {key: unpack(values, "q_net.mixer.") for key, values in moments.items()}
-    old_order = [name for name in old_policy if name.startswith("q_net.") and not name.startswith("q_net.mixer.")]
-    old_order += [f"q_net.mixer.{m}.{kind}" for m in ("hyper_w_1.0", "hyper_w_1.2", "hyper_w_final.0", "hyper_w_final.2",
-                                                      "hyper_b_1", "state_value.0", "state_value.2") for kind in ("weight", "bias")]  # fmt: skip
-    step = optimizer["state"][0]["step"]
-    old_optimizer = {
-        "state": {i: {"step": step, **{key: old_moments[key][name] for key in old_moments}} for i, name in enumerate(old_order)},
-        "param_groups": [{**optimizer["param_groups"][0], "params": list(range(len(old_order)))}],
+    old_policy = older_layout(older_layout(policy, model, "q_net."), model, "q_net_target.")
+    # The optimizer steps one flat tensor; before FlatParameters it held one state per parameter.
+    online = {f"q_net.{name}": p.shape for name, p in model.q_net.named_parameters()}
+    sizes = [shape.numel() for shape in online.values()]
+    flat_state = optimizer["state"][0]
+    moments = {
+        key: older_layout({name: part.view(shape) for (name, shape), part in zip(online.items(), flat_state[key].split(sizes))}, model, "q_net.")
+        for key in ("exp_avg", "exp_avg_sq")
     }
-    assert "q_net.mixer.hyper_b_1.weight" in old_policy and len(old_order) == len(online) + 6
+    old_online = [name for name in old_policy if name.startswith("q_net.")]
+    step = flat_state["step"]
+    old_optimizer = {
+        "state": {i: {"step": step, **{key: moments[key][name] for key in moments}} for i, name in enumerate(old_online)},
+        "param_groups": [{**optimizer["param_groups"][0], "params": list(range(len(old_online)))}],
+    }
+    assert "q_net.mixer.hyper_b_1.weight" in old_policy and "q_net.agents.heads.1.2.weight" in old_policy
 
-    loaded = QMIX("MlpPolicy", grid_team(), seed=1, **SMALL)
+    loaded = QMIX("MlpPolicy", grid_team(), seed=1, policy_kwargs=dict(share_parameters=False), **SMALL)
     loaded.set_parameters({"policy": old_policy, "policy.optimizer": old_optimizer})
     for p, q in zip(model.policy.parameters(), loaded.policy.parameters()):
         assert th.equal(p, q)

@@ -19,8 +19,9 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Flatten
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_nsr.common.flat_parameters import FlatParameters
 from sb3_nsr.common.numpy_networks import NumpyNetwork
-from sb3_nsr.common.torch_layers import SmallCNN
+from sb3_nsr.common.torch_layers import SmallCNN, StackedMLP, stack_saved_mlps
 
 
 def check_team_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
@@ -90,10 +91,13 @@ class AgentQNetworks(nn.Module):
         self.extractors = nn.ModuleList(
             features_extractor_class(observation_space, **features_extractor_kwargs) for _ in range(n_networks)
         )
-        self.heads = nn.ModuleList(
+        heads = [
             nn.Sequential(*create_mlp(extractor.features_dim + id_dim, self.n_actions, net_arch, activation_fn))
             for extractor in self.extractors
-        )
+        ]
+        # Agents of their own with flattened observations: their MLPs run as one batched product per layer.
+        self.stacked = not share_parameters and all(isinstance(e, FlattenExtractor) for e in self.extractors)
+        self.heads = StackedMLP(heads) if self.stacked else nn.ModuleList(heads)
         self.register_buffer("agent_ids", th.eye(self.n_agents), persistent=False)
         missing = th.arange(self.n_actions)[None, :] >= th.as_tensor(action_nvec)[:, None]
         self.register_buffer("missing_actions", missing if missing.any() else None, persistent=False)
@@ -107,7 +111,9 @@ class AgentQNetworks(nn.Module):
         """
         batch_size = obs.shape[0]
         obs = obs.float() / self.scale
-        if self.share_parameters:
+        if self.stacked:
+            q_values = self.heads(obs.reshape(batch_size, self.n_agents, -1).transpose(0, 1)).transpose(0, 1)
+        elif self.share_parameters:
             features = self.extractors[0](obs.reshape(batch_size * self.n_agents, *obs.shape[2:]))
             agent_ids = self.agent_ids.expand(batch_size, -1, -1).reshape(batch_size * self.n_agents, -1)
             q_values = self.heads[0](th.cat([features, agent_ids], dim=1)).view(batch_size, self.n_agents, -1)
@@ -133,7 +139,8 @@ class AgentQNetworks(nn.Module):
         :return: q-values, shape (batch, n_agents, n_actions)
         """
         if self._numpy_heads is None:
-            self._numpy_heads = [NumpyNetwork(head.state_dict(), "", normalize_images=False, copy=False) for head in self.heads]
+            weights = [self.heads.network_weights(i) for i in range(self.n_agents)] if self.stacked else [head.state_dict() for head in self.heads]
+            self._numpy_heads = [NumpyNetwork(w, "", normalize_images=False, copy=False) for w in weights]
         batch_size = len(obs)
         features = np.asarray(obs, dtype=np.float32).reshape(batch_size, self.n_agents, -1) / self.scale
         if self.share_parameters:
@@ -146,6 +153,14 @@ class AgentQNetworks(nn.Module):
         if self.missing_actions is not None:
             q_values[:, self.missing_actions.numpy()] = -np.inf
         return q_values
+
+    def upgrade_state_dict(self, state_dict: dict[str, th.Tensor], prefix: str = "") -> bool:
+        """Rewrite, in place, weights saved with one ``Sequential`` per agent (before :class:`StackedMLP`); whether there were any."""
+        return self.stacked and stack_saved_mlps(state_dict, f"{prefix}heads.")
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        self.upgrade_state_dict(state_dict, prefix)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _apply(self, fn, recurse=True):
         # Moving or casting the module gives it new tensors: the numpy heads would read the old ones.
@@ -180,6 +195,12 @@ class TeamQNetwork(nn.Module):
     def mix(self, agent_values: th.Tensor, state: th.Tensor) -> th.Tensor:
         """The team value ``Q_tot`` (batch, 1) of the agents' chosen values (batch, n_agents) in ``state``."""
         return self.mixer(agent_values, state.flatten(start_dim=1).float() / self.state_scale)
+
+    def upgrade_state_dict(self, state_dict: dict[str, th.Tensor], prefix: str = "") -> bool:
+        """Rewrite, in place, weights saved in an older layout of the agents' networks or the mixer; whether there were any."""
+        upgraded = self.agents.upgrade_state_dict(state_dict, f"{prefix}agents.")
+        upgrade_mixer = getattr(self.mixer, "upgrade_state_dict", None)
+        return bool(upgrade_mixer and upgrade_mixer(state_dict, f"{prefix}mixer.")) or upgraded
 
 
 class TeamQPolicy(BasePolicy):
@@ -250,7 +271,14 @@ class TeamQPolicy(BasePolicy):
         self.q_net_target = copy.deepcopy(self.q_net)
         self.q_net_target.train(False)
         self._flag_only_modules: list[nn.Module] | None = None
-        self.optimizer = self.optimizer_class(self.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.flat_parameters = FlatParameters(self.q_net)
+        self.optimizer = self.optimizer_class([self.flat_parameters.flat], lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def _apply(self, fn, recurse=True):
+        module = super()._apply(fn, recurse)
+        if hasattr(self, "optimizer") and not self.flat_parameters.is_intact:
+            self.flat_parameters.rebuild(self.optimizer)
+        return module
 
     def make_q_net(self) -> TeamQNetwork:
         state_space = self.observation_space["state"]
@@ -326,9 +354,39 @@ class TeamQPolicy(BasePolicy):
             self.q_net.train(mode)
         self.training = mode
 
-    @staticmethod
-    def upgrade_saved_parameters(params: dict[str, Any]) -> None:
-        """Rewrite, in place, saved parameters (SB3's ``get_parameters`` layout) of an older layout of this policy's networks."""
+    def upgrade_saved_parameters(self, params: dict[str, Any]) -> None:
+        """
+        Rewrite, in place, saved parameters (SB3's ``get_parameters``: ``"policy"``, ``"policy.optimizer"``) of
+        a model whose networks had an older layout (:meth:`TeamQNetwork.upgrade_state_dict`): the online and
+        target networks, and the optimizer's state of each online parameter, rewritten the way the parameters are
+        and concatenated into the state of :attr:`flat_parameters` (saved before it, one state per parameter).
+        """
+        policy = params.get("policy", {})
+        # A saved state dict lists the parameters in the order of parameters(), which the optimizer's state follows.
+        old_names = [name for name in policy if name.startswith("q_net.")]
+        upgraded = self.q_net.upgrade_state_dict(policy, "q_net.")
+        self.q_net_target.upgrade_state_dict(policy, "q_net_target.")
+        optimizer = params.get("policy.optimizer")
+        if optimizer is None or len(optimizer["param_groups"][0]["params"]) == 1:
+            return
+        # Saved before FlatParameters: one optimizer state per parameter, now one for the flat tensor.
+        indices = optimizer["param_groups"][0]["params"]
+        optimizer["param_groups"][0]["params"] = [0]
+        old_state = [optimizer["state"].get(index, {}) for index in indices]
+        optimizer["state"] = {}
+        if not old_state[0]:
+            return
+        new_names = [f"q_net.{name}" for name, _ in self.q_net.named_parameters()]
+        flat_state: dict[str, Any] = {}
+        for key, value in old_state[0].items():
+            if isinstance(value, th.Tensor) and value.ndim > 0:  # per element (Adam's moments): laid out as the weights
+                per_element = {name: state[key] for name, state in zip(old_names, old_state)}
+                if upgraded:
+                    self.q_net.upgrade_state_dict(per_element, "q_net.")
+                flat_state[key] = th.cat([per_element[name].reshape(-1) for name in new_names])
+            else:  # per parameter (Adam's step count): the same for all
+                flat_state[key] = value
+        optimizer["state"] = {0: flat_state}
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -172,8 +172,6 @@ class ValueDecomposition(OffPolicyAlgorithm):
     def _create_aliases(self) -> None:
         self.q_net = self.policy.q_net
         self.q_net_target = self.policy.q_net_target
-        # What the optimizer steps, listed once: walking the module tree for every clipping costs more than the clipping.
-        self._trained_parameters = [p for group in self.policy.optimizer.param_groups for p in group["params"]]
 
     def _on_step(self) -> None:
         """Update the exploration rate and the target network; called after each ``env.step()``."""
@@ -237,7 +235,8 @@ class ValueDecomposition(OffPolicyAlgorithm):
 
             self.policy.optimizer.zero_grad()
             loss.backward()
-            th.nn.utils.clip_grad_norm_(self._trained_parameters, self.max_grad_norm)
+            self.policy.flat_parameters.gather_gradients()
+            th.nn.utils.clip_grad_norm_(self.policy.flat_parameters.flat, self.max_grad_norm)
             self.policy.optimizer.step()
 
         self._n_updates += gradient_steps
@@ -307,7 +306,7 @@ class ValueDecomposition(OffPolicyAlgorithm):
         super().set_parameters(params, exact_match, device)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "q_net", "q_net_target", "_trained_parameters"]
+        return [*super()._excluded_save_params(), "q_net", "q_net_target"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

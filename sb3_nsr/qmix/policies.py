@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import torch as th
 from torch import nn
 from torch.nn import functional as F
@@ -85,9 +83,16 @@ class QMixer(nn.Module):
         hidden = F.elu((agent_values.unsqueeze(2) * w_1).sum(dim=1) + b_1)
         return (hidden * w_final.abs()).sum(dim=1, keepdim=True) + self.value_out(value)
 
+    @staticmethod
+    def upgrade_state_dict(state_dict: dict[str, th.Tensor], prefix: str = "") -> bool:
+        """Rewrite, in place, weights saved with one module per function of the state; whether there were any."""
+        if f"{prefix}hyper_b_1.weight" not in state_dict:
+            return False
+        pack_separate_layout(state_dict, prefix)
+        return True
+
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
-        if f"{prefix}hyper_b_1.weight" in state_dict:
-            pack_separate_layout(state_dict, prefix)
+        self.upgrade_state_dict(state_dict, prefix)
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 
@@ -123,48 +128,6 @@ class QMIXPolicy(TeamQPolicy):
     Mixer options (``embed_dim``, ``hypernet_layers``, ``hypernet_embed_dim``) go in ``mixer_kwargs``."""
 
     mixer_class = QMixer
-
-    @staticmethod
-    def upgrade_saved_parameters(params: dict[str, Any]) -> None:
-        """
-        Rewrite, in place, the saved parameters of a model whose mixers have one module per function of the
-        state (:func:`pack_separate_layout`): the online and target mixers, and the optimizer's state of each
-        online parameter, packed the way the parameters are.
-        """
-        policy = params.get("policy", {})
-        if "q_net.mixer.hyper_b_1.weight" not in policy:
-            return
-        agents = [name for name in policy if name.startswith("q_net.") and not name.startswith("q_net.mixer.")]
-        old_names = agents + [name for name in _SEPARATE_MIXER_ORDER if name in policy]
-        for prefix in ("q_net.mixer.", "q_net_target.mixer."):
-            pack_separate_layout(policy, prefix)
-        new_names = agents + [name for name in _MIXER_ORDER if name in policy]
-        optimizer = params.get("policy.optimizer")
-        if optimizer is None or not optimizer["state"]:
-            return
-        old_state = [optimizer["state"][index] for index in optimizer["param_groups"][0]["params"]]
-        new_state = {name: {} for name in new_names}
-        for key, value in old_state[0].items():
-            if isinstance(value, th.Tensor) and value.ndim > 0:  # per-element state (Adam's moments): packed
-                moments = {name: state[key] for name, state in zip(old_names, old_state)}
-                pack_separate_layout(moments, "q_net.mixer.")
-                for name in new_names:
-                    new_state[name][key] = moments[name]
-            else:  # per-parameter state (Adam's step count): the same for all
-                for name in new_names:
-                    new_state[name][key] = value
-        optimizer["state"] = dict(enumerate(new_state.values()))
-        optimizer["param_groups"][0]["params"] = list(range(len(new_names)))
-
-
-#: The order of a QMixer's parameters (that of ``parameters()``, which the optimizer's state follows), and before state_in.
-_MIXER_ORDER = [f"q_net.mixer.{module}.{kind}" for module in ("state_in", "w_1_out", "w_final_out", "value_out") for kind in ("weight", "bias")]
-_SEPARATE_MIXER_ORDER = [
-    f"q_net.mixer.{module}.{kind}"
-    for module in ("hyper_w_1", "hyper_w_1.0", "hyper_w_1.2", "hyper_w_final", "hyper_w_final.0", "hyper_w_final.2",
-                   "hyper_b_1", "state_value.0", "state_value.2")
-    for kind in ("weight", "bias")
-]  # fmt: skip
 
 
 MlpPolicy = QMIXPolicy
