@@ -421,3 +421,11 @@ def test_update_flops_counts_the_update_by_hand():
     forward = 3 * (first + last)  # online on o, online (double Q) and target on o'
     backward = 2 * last + first  # no gradient for the observations themselves
     assert update_flops(model) == 2 * rows * (forward + backward)
+
+
+def test_throughput_probe_times_the_checkout_it_is_given():
+    from zoo.throughput import ROOT, probe
+
+    measured = probe(ROOT, ["--algo", "qmix", "--env", "GridWorldMap1-v0", "-params", "learning_starts:200"], 600)
+    assert Path(measured["checkout"]).is_relative_to(ROOT)
+    assert measured["n_updates"] == (600 - 200) // 4 and measured["steps_per_second"] > 0 and measured["update_ms"] > 0

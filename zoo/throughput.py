@@ -13,7 +13,8 @@ machine's slow spells; the tables give each side's median and the median and ran
 1. env steps per second of ``qmix`` and ``nsr_qmix`` learning ``GridWorldMap1-v0`` at their shipped
    hyperparameters (the yaml entries, each checkout its own: 4 envs, batch 64, an update per env step of the
    VecEnv); ``--steps`` steps each, so NSR-QMIX's first 10,000 are its NSR phase;
-2. milliseconds per update of ``qmix`` on ``PredatorPrey-v0`` at EPyMARL's sampling rate, 32 sampled
+2. the same for ``qmix`` on ``PredatorPrey-v0`` (an MLP 64-64 shared by the three agents);
+3. milliseconds per update of ``qmix`` on ``PredatorPrey-v0`` at EPyMARL's sampling rate, 32 sampled
    transitions per env step (one env, ``train_freq=25``, ``batch_size=800``).
 
 With ``--dqn``: VDN and QMIX beside SB3's DQN on the matching source task, all with an MLP 64-64, batch 32,
@@ -48,6 +49,7 @@ PAIRS = {"GridWorldMap1-v0": "GridWorldMap1Robot1-v0", "PredatorPrey-v0": "Preda
 COMPARISONS = (
     ("QMIX on `GridWorldMap1-v0`, shipped hyperparameters", ["--algo", "qmix", "--env", "GridWorldMap1-v0"], "steps_per_second"),
     ("NSR-QMIX on `GridWorldMap1-v0`, shipped hyperparameters", ["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0"], "steps_per_second"),
+    ("QMIX on `PredatorPrey-v0`, shipped hyperparameters", ["--algo", "qmix", "--env", "PredatorPrey-v0"], "steps_per_second"),
     ("QMIX on `PredatorPrey-v0`, batch 800 every 25 steps",
      ["--algo", "qmix", "--env", "PredatorPrey-v0", "-params", "n_envs:1", "batch_size:800", "train_freq:25"], "update_ms"),
 )  # fmt: skip
@@ -66,7 +68,7 @@ def extracted_checkout(commit: str) -> Path:
 def probe(checkout: Path, probe_args: list[str], n_steps: int) -> dict[str, float]:
     """One measurement of ``zoo/throughput_probe.py`` in a fresh process, with ``checkout`` first on the path."""
     env = {**os.environ, "PYTHONPATH": str(checkout)}
-    command = [sys.executable, "-P", str(PROBE), *probe_args[:4], "--steps", str(n_steps), *probe_args[4:]]
+    command = [sys.executable, "-P", str(PROBE), "--steps", str(n_steps), *probe_args]
     result = subprocess.run(command, cwd=checkout, env=env, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"{' '.join(command)} in {checkout} failed:\n{result.stderr[-3000:]}")
