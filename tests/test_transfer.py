@@ -11,6 +11,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.common.utils import LinearSchedule
 
 import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
@@ -754,3 +755,51 @@ def test_invalid_router_arguments():
         router.configure(rule="majority")
     with pytest.raises(gym.error.ResetNeeded):
         router.step(TEAM_ACTION)
+
+
+def test_router_configure_reroutes_the_current_state_without_evaluating_it_again():
+    router = make_router(nsr_networks=stub_nsr(), tau=1.0, mode="route")
+    router.reset(seed=0)
+    calls = []
+    networks = router.nsr_networks
+    router.nsr_networks = [lambda x, net=net: calls.append(1) or net(x) for net in networks]
+    router.configure(tau=3.0)  # max D = 2: the decision already made at this state now routes
+    assert not calls
+    assert router.step(TEAM_ACTION)[4]["routed"].all()
+
+
+class RecordTau(BaseCallback):
+    """The routers' tau and the learner's scheduled one, at every step of the learning phase."""
+
+    def __init__(self):
+        super().__init__()
+        self.pairs: list[tuple[float, float, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.model._current_phase == "learn":
+            (router_tau,) = self.training_env.get_attr("tau")
+            self.pairs.append((self.model._current_progress_remaining, router_tau, self.model.current_nsr_tau))
+        return True
+
+
+def test_a_tau_schedule_reaches_the_router_at_every_step(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    schedule = LinearSchedule(3.0, 0.0, 1.0)  # the zoo's lin_3.0
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=schedule, nsr_steps=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    recorder = RecordTau()
+    model.learn(300, callback=recorder, log_interval=1)
+    # Each step ran with the tau of the progress before it (the learner's _on_step sets the next step's tau,
+    # after the callbacks, which still see the progress before the step), and tau went down step by step.
+    assert len(recorder.pairs) == 200
+    assert all(router_tau == pytest.approx(scheduled) for _, router_tau, scheduled in recorder.pairs)
+    assert all(schedule(progress) == pytest.approx(scheduled) for progress, _, scheduled in recorder.pairs)
+    assert len({router_tau for _, router_tau, _ in recorder.pairs}) == 200
+    assert model.current_nsr_tau == pytest.approx(schedule(model._current_progress_remaining))
+    assert model.env.get_attr("tau") == [pytest.approx(model.current_nsr_tau)] and model.current_nsr_tau < 0.05
+    taus = [row.split(",") for row in (tmp_path / "progress.csv").read_text().splitlines()]
+    column = taus[0].index("nsr/tau")
+    logged = [float(row[column]) for row in taus[1:] if row[column]]
+    assert len(logged) > 3 and logged == sorted(logged, reverse=True)

@@ -123,7 +123,10 @@ class NSRRouter(gym.Wrapper):
         self.rule = self.rule if rule is None else rule
         self.report_start_views = self.report_start_views if report_start_views is None else report_start_views
         self.reset_options = self.reset_options if reset_options is None else dict(reset_options)
-        self._current = None
+        if self._current is not None and self._current[1] is not None:
+            # D at the current state does not depend on tau or the rule: only who is routed there changes.
+            q_values, (distance, _) = self._current
+            self._current = q_values, (distance, self._routed(distance, self._agents_done))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
@@ -143,9 +146,11 @@ class NSRRouter(gym.Wrapper):
         nsr = np.array([net(local_obs[i][None])[0, 0] for i, net in enumerate(self.nsr_networks)])
         # Agents whose own episode is over (a robot on its goal) take no part: the task ignores their actions.
         distance = np.where(agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
+        return distance, self._routed(distance, agents_done)
+
+    def _routed(self, distance: np.ndarray, agents_done: np.ndarray) -> np.ndarray:
         similar = (distance <= self.tau) | agents_done
-        routed = (similar.all() if self.rule == JOINT else similar) & ~agents_done
-        return distance, routed
+        return (similar.all() if self.rule == JOINT else similar) & ~agents_done
 
     def _decide(self, local_obs: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
         q_values = self.expert_q_values(local_obs)

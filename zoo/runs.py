@@ -12,7 +12,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
-from zoo.hyperparams import shipped_arguments
+from zoo.hyperparams import preprocess, shipped_arguments
 from zoo.registry import ALGOS
 
 #: Seed offset of evaluation envs, as in ``zoo.train``: they never replay the training episodes.
@@ -52,7 +52,10 @@ def shipped_run(algo: str, env_id: str, seed: int, overrides: dict[str, Any] | N
     overrides = dict(overrides or {})
     n_timesteps = int(overrides.pop("n_timesteps", settings["n_timesteps"]))
     accepted = inspect.signature(algo_class).parameters
-    hyperparams.update({key: value for key, value in overrides.items() if key in accepted})
+    # Read as -params are (``lin_<x>`` a schedule, numbers from strings), and checked against the constructor.
+    taken = preprocess({key: value for key, value in overrides.items() if key in accepted}, algo_class, algo, "overrides")
+    taken.pop("env_wrapper")
+    hyperparams.update(taken)
     wrapper, base_kwargs = settings.get("env_wrapper"), settings.get("env_kwargs") or {}
 
     def make_env(n_envs: int, env_seed: int, **env_kwargs: Any) -> VecEnv:

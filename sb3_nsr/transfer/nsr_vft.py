@@ -9,6 +9,7 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import FloatSchedule
 
 from sb3_nsr.common.policies import TeamQPolicy
 from sb3_nsr.common.value_decomposition import LOSSES
@@ -48,7 +49,9 @@ class NSRValueTransfer(RoutedTeam):
     :class:`sb3_nsr.common.value_decomposition.ValueDecomposition`; ``tau`` is SB3's soft-update coefficient
     there), with NSR-VFT's after ``loss``:
 
-    :param nsr_tau: the paper's similarity threshold tau: the experts act where ``D <= nsr_tau``
+    :param nsr_tau: the paper's similarity threshold tau: the experts act where ``D <= nsr_tau``; a number, or a
+        schedule as SB3 takes one (a function of the remaining progress, from 1 to 0; the zoo's ``lin_<x>``),
+        read at every env step (``current_nsr_tau``, logged as ``nsr/tau``)
     :param n_step: N, the window of the N-step returns
     :param delta: probability that an agent follows its expert during the NSR phase
     :param nsr_steps: env steps of the NSR phase
@@ -94,7 +97,7 @@ class NSRValueTransfer(RoutedTeam):
         max_grad_norm: float = 10,
         double_q: bool = True,
         loss: str = "mse",
-        nsr_tau: float = 1.0,
+        nsr_tau: float | Schedule = 1.0,
         n_step: int = 1,
         delta: float = 0.8,
         nsr_steps: int = 10_000,
@@ -181,6 +184,22 @@ class NSRValueTransfer(RoutedTeam):
         self._nsr_fit_kwargs = {key: self.nsr_kwargs[key] for key in fit_keys if key in self.nsr_kwargs}
         self._routed: list[np.ndarray] = []
         self._distances: list[np.ndarray] = []
+        self.nsr_tau_schedule = FloatSchedule(self.nsr_tau)
+        self._routers_tau: float | None = None  # the tau the training env's routers hold
+
+    @property
+    def current_nsr_tau(self) -> float:
+        """``nsr_tau`` now: the value of its schedule at the current progress (a number is a constant schedule)."""
+        return float(self.nsr_tau_schedule(self._current_progress_remaining))
+
+    def _on_step(self) -> None:
+        super()._on_step()
+        if self._current_phase == "learn":
+            tau = self.current_nsr_tau
+            if tau != self._routers_tau:
+                self.env.env_method("configure", tau=tau)
+                self._routers_tau = tau
+            self.logger.record("nsr/tau", tau)
 
     @property
     def routed_fraction(self) -> float:
@@ -212,7 +231,10 @@ class NSRValueTransfer(RoutedTeam):
     def configure_router(self, env) -> None:
         """Give a VecEnv's routers this model's NSR networks, ``tau`` and rule (an evaluation env, for one)."""
         env.env_method("set_nsr_networks", self.nsr_model.numpy_networks())
-        env.env_method("configure", tau=self.nsr_tau, rule=self.routing_rule)
+        tau = self.current_nsr_tau
+        env.env_method("configure", tau=tau, rule=self.routing_rule)
+        if env is self.env:
+            self._routers_tau = tau
         if self.nsr_fitted:
             env.env_method("set_mode", ROUTE)
 
@@ -275,7 +297,7 @@ class NSRValueTransfer(RoutedTeam):
 
     # ------------------------------------------------------------------------------------------- saving
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances"]
+        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_routers_tau"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
