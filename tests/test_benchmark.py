@@ -118,12 +118,19 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
         assert result["steps"] >= benchmark.SMALL_BUDGET["n_timesteps"]
         evaluations = np.load(path.parent / "evaluations.npz")
         assert len(evaluations["timesteps"]) == benchmark.N_EVALUATIONS
+        team_alone = path.parent / benchmark.TEAM_ALONE / "evaluations.npz"
+        assert team_alone.is_file() == result["algo"].startswith("nsr_")  # the NSR learners' teams, router off
+        if team_alone.is_file():
+            assert np.array_equal(np.load(team_alone)["timesteps"], evaluations["timesteps"])
     report = (tmp_path / "report.md").read_text()
     for experiment in experiments:
         assert (tmp_path / "figures" / f"{experiment.name}.png").is_file()
         assert f"({experiment.name})" in report
         for label in experiment.variants:
             assert f"| {label} | 2 |" in report
+    rows = [line.strip().strip("|").split("|") for line in report.splitlines() if line.startswith("| nsr_")]
+    experiment_rows = [cells for cells in rows if len(cells) == 8]  # the experiment tables' rows, not the time table's
+    assert experiment_rows and all(cells[-1].strip() for cells in experiment_rows)  # a team-alone final return each
     for env_id in ("GridWorldMap1-v0", "GridWorldMap2-v0"):  # Figures 5 and 6(b) from the seed-0 NSR-QMIX runs
         assert (tmp_path / "figures" / f"similarity_{env_id}.png").is_file()
         assert (tmp_path / "figures" / f"trajectory_{env_id}.png").is_file()

@@ -28,7 +28,7 @@ from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
 from sb3_nsr.transfer import expert_router
 from zoo import hyperparams as hp
 from zoo import registry
-from zoo.callbacks import RoutedEvalCallback
+from zoo.callbacks import RoutedEvalCallback, TeamAloneEvalCallback
 from zoo.exp_manager import ExperimentManager
 from zoo.train import get_parser
 
@@ -429,3 +429,28 @@ def test_throughput_probe_times_the_checkout_it_is_given():
     measured = probe(ROOT, ["--algo", "qmix", "--env", "GridWorldMap1-v0", "-params", "learning_starts:200"], 600)
     assert Path(measured["checkout"]).is_relative_to(ROOT)
     assert measured["n_updates"] == (600 - 200) // 4 and measured["steps_per_second"] > 0 and measured["update_ms"] > 0
+
+
+def test_team_alone_evaluation_turns_routing_off(tmp_path):
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from wrappers.info_keys import TEAM
+    from zoo.runs import team_returns
+
+    def router_env(seed):
+        return make_vec_env("GridWorldMap1-v0", n_envs=1, seed=seed, wrapper_class=expert_router)
+
+    # tau so large that the router hands every step to the experts, who deadlock at the doorway.
+    model = NSRVDN("MlpPolicy", router_env(0), nsr_tau=1e9, nsr_steps=300, learning_starts=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]))  # fmt: skip
+    routed_env, alone_env = router_env(10_000), router_env(10_000)
+    routed = RoutedEvalCallback(routed_env, n_eval_episodes=1, eval_freq=500, log_path=str(tmp_path / "routed"))
+    alone = TeamAloneEvalCallback(alone_env, n_eval_episodes=1, eval_freq=500, log_path=str(tmp_path / "alone"))
+    model.learn(1000, callback=[routed, alone])
+    assert routed_env.get_attr("mode") == ["route"] and alone_env.get_attr("mode") == [TEAM]
+    assert routed.last_mean_reward == team_returns("GridWorldMap1-v0", "experts", n_episodes=1)[0]
+    team_env = router_env(0)
+    team_env.env_method("set_mode", TEAM)
+    assert alone.last_mean_reward == evaluate_policy(model, team_env, n_eval_episodes=1)[0]
+    assert alone.last_mean_reward != routed.last_mean_reward
+    assert len(np.load(tmp_path / "alone" / "evaluations.npz")["timesteps"]) == 2

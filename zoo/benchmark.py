@@ -9,14 +9,16 @@ from the algorithm's shipped entry of ``hyperparams/<algo>.yml``. The total step
 DVFT's pre-training, as in the paper. Every ``budget / 20`` steps the greedy team plays evaluation episodes;
 the transfer learners play under their router, as they act. SB3's ``EvalCallback`` writes the curve to
 ``DIR/runs/<experiment>/<label>/seed_<k>/evaluations.npz`` as it goes, and ``result.json`` marks a finished
-run. A rerun skips the finished runs, so a killed suite resumes where it stopped. At the end, or with
+run. The NSR learners' teams are also evaluated alone, router off, on the same episodes (``seed_<k>/team_alone/``):
+what a user who deploys the team without its experts gets. A rerun skips the finished runs, so a killed suite resumes where it stopped. At the end, or with
 ``--report-only``, the command writes one figure per experiment and ``DIR/report.md``; each invocation
 records its wall time in ``DIR/invocations/`` as it goes. The report holds:
 
 * steps to 90%: for each seed, the first evaluation whose return is 90% of the way from a random team's mean
   return to the best final return of the experiment (measured from the random team because the returns are
   negative on predator-prey and Pac-Man), averaged over seeds;
-* the final return: the mean of a run's last three evaluations, then the mean and std over seeds;
+* the final return: the mean of a run's last three evaluations, then the mean and std over seeds; for the NSR
+  learners also that of the team alone;
 * each baseline's steps divided by those of its transfer variants;
 * training steps per second, per run, and the suite's wall time.
 
@@ -54,6 +56,8 @@ N_EVALUATIONS = 20
 FINAL_EVALUATIONS = 3
 #: The jump start is read at this fraction of the budget: just after the 10,000-step NSR / pre-training phase.
 JUMP_START = 0.15
+#: Folder, in an NSR learner's run, of the evaluations of its team alone (router off).
+TEAM_ALONE = "team_alone"
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,7 @@ def run_job(job: Job) -> dict[str, Any]:
     """Train one seed, writing its evaluations as it goes and ``result.json`` at the end."""
     import torch as th
 
-    from zoo.callbacks import RoutedEvalCallback
+    from zoo.callbacks import RoutedEvalCallback, TeamAloneEvalCallback
     from zoo.user_tasks import import_task_modules
 
     th.set_num_threads(1)
@@ -122,8 +126,12 @@ def run_job(job: Job) -> dict[str, Any]:
     eval_every = max(shipped.n_timesteps // N_EVALUATIONS // shipped.n_envs, 1)
     evaluation = RoutedEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
                                     eval_freq=eval_every, log_path=str(run_dir), verbose=0)  # fmt: skip
+    callbacks = [evaluation]
+    if hasattr(shipped.model, "configure_router"):  # NSR-VFT: also the team alone, on the same episodes
+        callbacks.append(TeamAloneEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
+                                               eval_freq=eval_every, log_path=str(run_dir / TEAM_ALONE), verbose=0))  # fmt: skip
     start = time.perf_counter()
-    shipped.model.learn(shipped.n_timesteps, callback=evaluation)
+    shipped.model.learn(shipped.n_timesteps, callback=callbacks)
     seconds = time.perf_counter() - start
     model = shipped.model
     result = {
@@ -215,12 +223,15 @@ class Curves:
         return self.returns[:, -FINAL_EVALUATIONS:].mean(axis=1)
 
 
-def load_curves(out: Path, experiment: str, label: str) -> Curves | None:
+def load_curves(out: Path, experiment: str, label: str, team_alone: bool = False) -> Curves | None:
+    """The finished seeds' evaluations; with ``team_alone``, an NSR learner's team without its router (None
+    where the runs have none: those made before these evaluations existed)."""
     folder = out / "runs" / experiment / label
     runs = sorted(p for p in folder.glob("seed_*") if (p / "result.json").is_file()) if folder.is_dir() else []
-    if not runs:
+    files = [p / TEAM_ALONE / "evaluations.npz" if team_alone else p / "evaluations.npz" for p in runs]
+    if not runs or not all(f.is_file() for f in files):
         return None
-    data = [np.load(p / "evaluations.npz") for p in runs]
+    data = [np.load(f) for f in files]
     length = min(len(d["timesteps"]) for d in data)
     returns = np.stack([d["results"][:length].mean(axis=1) for d in data])
     results = [json.loads((p / "result.json").read_text()) for p in runs]
@@ -233,12 +244,13 @@ def steps_to_threshold(curves: Curves, threshold: float) -> list[int | None]:
             for seed in curves.returns]  # fmt: skip
 
 
-def experiment_curves(out: Path, experiment: Experiment) -> dict[str, Curves]:
-    """The experiment's finished labels; the tau sweep also shows predator-prey's baselines and shipped tau."""
+def experiment_curves(out: Path, experiment: Experiment, team_alone: bool = False) -> dict[str, Curves]:
+    """The experiment's finished labels (with ``team_alone``: the NSR learners' teams without their router); the
+    tau sweep also shows predator-prey's baselines and shipped tau."""
     sources = [(experiment.name, label) for label in experiment.variants]
     if experiment.name == "tau":
         sources = [("predator_prey", label) for label in ("vdn", "nsr_vdn", "qmix", "nsr_qmix")] + sources
-    loaded = {label: load_curves(out, name, label) for name, label in sources}
+    loaded = {label: load_curves(out, name, label, team_alone) for name, label in sources}
     return {label: curves for label, curves in loaded.items() if curves is not None}
 
 
@@ -261,13 +273,20 @@ def format_ratio(baseline: tuple[float, bool], transfer: tuple[float, bool]) -> 
 
 
 def experiment_table(
-    experiment: Experiment, curves: dict[str, Curves], floor: float, experts: float, best: tuple[float, str] | None = None
+    experiment: Experiment,
+    curves: dict[str, Curves],
+    floor: float,
+    experts: float,
+    best: tuple[float, str] | None = None,
+    team_alone: dict[str, Curves] | None = None,
 ) -> list[str]:
     """
     :param floor: a random team's mean return, the 0% of the threshold (the best final return is 100%)
     :param experts: the experts' mean return when they act alone (every step routed)
     :param best: the 100% of the threshold and where it comes from; by default the best final return in ``curves``
+    :param team_alone: the NSR learners' evaluations without their router: their final return gets a column
     """
+    team_alone = team_alone or {}
     best, source = best or (max(float(c.final.mean()) for c in curves.values()), "")
     threshold = floor + 0.9 * (best - floor)
     steps = {label: steps_to_threshold(c, threshold) for label, c in curves.items()}
@@ -278,8 +297,8 @@ def experiment_table(
         "of each seed's first evaluation at or above it (a seed that never got there counts as the budget, marked "
         ">=), with the number of seeds that got there.", "",
         f"| run | seeds | return at {JUMP_START:.0%} of the budget | final return | steps to 90% "
-        "| baseline steps / these steps | steps/s |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| baseline steps / these steps | steps/s | final return, team alone |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]  # fmt: skip
     for label, c in curves.items():
         baseline = BASELINE[c.results[0]["algo"]]
@@ -288,16 +307,24 @@ def experiment_table(
             ratio = format_ratio(mean_steps(steps[baseline], budget[baseline]), mean_steps(steps[label], budget[label]))
         speed = np.median([r["steps_per_second"] for r in c.results])
         early = c.mean[np.searchsorted(c.timesteps, JUMP_START * c.timesteps[-1])]
+        alone = team_alone.get(label)
+        alone_final = f"{alone.final.mean():.2f} +- {alone.final.std():.2f}" if alone is not None else ""
         lines.append(f"| {label} | {len(c.results)} | {early:.2f} | {c.final.mean():.2f} +- {c.final.std():.2f} | "
-                     f"{format_steps(steps[label], budget[label])} | {ratio} | {speed:,.0f} |")  # fmt: skip
+                     f"{format_steps(steps[label], budget[label])} | {ratio} | {speed:,.0f} | {alone_final} |")  # fmt: skip
     return lines
 
 
 def plot_experiment(
-    experiment: Experiment, curves: dict[str, Curves], path: Path, linear_range: float, experts: float
+    experiment: Experiment,
+    curves: dict[str, Curves],
+    path: Path,
+    linear_range: float,
+    experts: float,
+    team_alone: dict[str, Curves] | None = None,
 ) -> Path:
     """
-    One panel per family, mean and one std over seeds. Where a curve goes far below ``-linear_range`` (a random
+    One panel per family, mean and one std over seeds; the NSR learners' teams alone (``team_alone``) dotted,
+    in their learner's colour. Where a curve goes far below ``-linear_range`` (a random
     team's and the best final return), the return axis is linear within it and logarithmic beyond, so that a
     collapse to a large negative return (a routed deadlock on the grid world) does not squash the others flat.
     """
@@ -320,6 +347,9 @@ def plot_experiment(
             legend = f"{label}{' (shipped tau)' if shipped_tau else ''} ({len(c.results)} seeds)"
             (line,) = ax.plot(c.timesteps, c.mean, "--" if label in BASELINE.values() else "-", label=legend)
             ax.fill_between(c.timesteps, c.mean - std, c.mean + std, color=line.get_color(), alpha=0.15)
+            alone = (team_alone or {}).get(label)
+            if alone is not None:
+                ax.plot(alone.timesteps, alone.mean, ":", color=line.get_color(), label=f"{label}, team alone (router off)")
         if abs(experts) <= 1.25 * linear_range:  # the grid worlds' experts deadlock at the doorway: far off
             ax.axhline(experts, color="gray", linestyle=":", linewidth=1, label="experts alone (all routed)")
         # A family with no finished run yet (a partial --report-only) leaves its panel empty.
@@ -386,11 +416,12 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
             continue
         floor, experts = (float(team_returns(experiment.env_id, team).mean()) for team in ("random", "experts"))
         linear_range = max(abs(floor), *(abs(float(c.final.mean())) for c in curves.values() if c.final.mean() > floor), 1.0)
-        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range, experts)
+        team_alone = experiment_curves(out, experiment, team_alone=True)
+        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range, experts, team_alone)
         lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]
         reference = experiment_curves(threshold_from, experiment) if threshold_from else {}
         best = (max(float(c.final.mean()) for c in reference.values()), f" of `{threshold_from}`") if reference else None
-        lines += experiment_table(experiment, curves, floor, experts, best)
+        lines += experiment_table(experiment, curves, floor, experts, best, team_alone)
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
     lines += ["", "## Time", ""] + time_table(out, experiments)

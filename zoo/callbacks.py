@@ -1,4 +1,5 @@
-"""Callbacks of the zoo: evaluations of routed policies (the NSR transfer methods) and ones that feed an Optuna pruner."""
+"""Callbacks of the zoo: evaluations of routed policies (the NSR transfer methods), of their team alone, and ones
+that feed an Optuna pruner."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ import optuna
 import torch as th
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
+
+from wrappers.info_keys import TEAM
 
 
 def configure_eval_env(model, eval_env: VecEnv) -> None:
@@ -28,6 +31,20 @@ class RoutedEvalCallback(EvalCallback):
     def _on_step(self) -> bool:
         if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
             configure_eval_env(self.model, self.eval_env)
+        return super()._on_step()
+
+
+class TeamAloneEvalCallback(EvalCallback):
+    """
+    :class:`EvalCallback` of the team on its own: before each evaluation the eval env's routers get the model's
+    NSR networks as in :class:`RoutedEvalCallback`, and are then switched to ``"team"`` mode, so that every
+    action is the team's (what a user who deploys the team without its experts gets).
+    """
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            configure_eval_env(self.model, self.eval_env)
+            self.eval_env.env_method("set_mode", TEAM)
         return super()._on_step()
 
 
