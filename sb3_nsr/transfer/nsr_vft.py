@@ -9,7 +9,6 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.utils import FloatSchedule
 
 from sb3_nsr.common.policies import TeamQPolicy
 from sb3_nsr.common.value_decomposition import LOSSES
@@ -184,13 +183,13 @@ class NSRValueTransfer(RoutedTeam):
         self._nsr_fit_kwargs = {key: self.nsr_kwargs[key] for key in fit_keys if key in self.nsr_kwargs}
         self._routed: list[np.ndarray] = []
         self._distances: list[np.ndarray] = []
-        self.nsr_tau_schedule = FloatSchedule(self.nsr_tau)
         self._routers_tau: float | None = None  # the tau the training env's routers hold
 
     @property
     def current_nsr_tau(self) -> float:
-        """``nsr_tau`` now: the value of its schedule at the current progress (a number is a constant schedule)."""
-        return float(self.nsr_tau_schedule(self._current_progress_remaining))
+        """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is."""
+        tau = self.nsr_tau
+        return float(tau(self._current_progress_remaining) if callable(tau) else tau)
 
     def _on_step(self) -> None:
         super()._on_step()
