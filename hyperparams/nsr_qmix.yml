@@ -4,7 +4,7 @@
 # Numbers in exponent form need a dot for yaml (1.0e-3, not 1e-3).
 # The team learner's hyperparameters are those of hyperparams/qmix.yml for the same id. The env runs under
 # sb3_nsr.transfer.expert_router (env_wrapper): the router with the experts of the task (sb3_nsr/pretrained).
-# NSR-VFT: nsr_tau (the paper's similarity threshold tau, a number or lin_<x>; `tau` stays SB3's soft-update coefficient),
+# NSR-VFT: nsr_tau (the paper's similarity threshold tau: a number, lin_<x> or auto; `tau` stays SB3's soft-update coefficient),
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
 # (env steps of the NSR phase, counted in n_timesteps), nsr_target, routing_rule.
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau

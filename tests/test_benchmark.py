@@ -144,9 +144,10 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
     assert [log["finished_runs"] for log in logs] == [n_runs, 1]
 
 
-def test_a_tau_schedule_through_the_benchmark(tmp_path):
+@pytest.mark.parametrize("nsr_tau", ["lin_3.0", "auto"])
+def test_a_tau_schedule_or_auto_through_the_benchmark(tmp_path, nsr_tau):
     argv = ["--only", "grid_map1", "--algos", "nsr_vdn", "--budget", "small", "--seeds", "1", "--workers", "1",
-            "-params", "nsr_tau:lin_3.0", "--out", str(tmp_path)]  # fmt: skip
+            "-params", f"nsr_tau:{nsr_tau}", "--out", str(tmp_path)]  # fmt: skip
     assert benchmark.main(argv) == 0
     (result,) = tmp_path.glob("runs/grid_map1/nsr_vdn/seed_0/result.json")
-    assert json.loads(result.read_text())["overrides"]["nsr_tau"] == "lin_3.0"
+    assert json.loads(result.read_text())["overrides"]["nsr_tau"] == nsr_tau

@@ -803,3 +803,36 @@ def test_a_tau_schedule_reaches_the_router_at_every_step(tmp_path):
     column = taus[0].index("nsr/tau")
     logged = [float(row[column]) for row in taus[1:] if row[column]]
     assert len(logged) > 3 and logged == sorted(logged, reverse=True)
+
+
+def test_two_class_threshold_by_hand():
+    from sb3_nsr.transfer.nsr import two_class_threshold
+
+    # Two groups: the split falls between 0.1 and 10, at their geometric mean.
+    assert two_class_threshold(np.array([0.1] * 6 + [10.0] * 3)) == pytest.approx(1.0)
+    # log D = 0, 0, 1, 5, 6: splitting after 1 gives classes of means 1/3 and 5.5, between-class term
+    # 3 * 2 * (1/3 - 5.5)^2 = 160.2, the largest (after 0, 0: 2 * 3 * 4^2 = 96; after 5: 4 * 1 * 4.5^2 = 81;
+    # never between the two zeros).
+    assert two_class_threshold(np.exp([0.0, 0.0, 1.0, 5.0, 6.0])) == pytest.approx(np.exp(3.0))
+    with pytest.raises(ValueError):
+        two_class_threshold(np.array([2.0, 2.0]))
+
+
+def test_nsr_tau_auto_is_chosen_after_the_nsr_phase_and_saved(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="auto", nsr_steps=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
+    assert np.isnan(model.current_nsr_tau)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(300, log_interval=1)
+    tau = model.auto_nsr_tau
+    assert tau is not None and 0 < tau < np.inf and model.current_nsr_tau == tau
+    assert model.env.get_attr("tau") == [tau]
+    header, *rows = [line.split(",") for line in (tmp_path / "progress.csv").read_text().splitlines()]
+    assert any(row[header.index("nsr/auto_tau")] == str(tau) for row in rows)
+    model.save(tmp_path / "model.zip")
+    loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env())
+    assert (loaded.nsr_tau, loaded.auto_nsr_tau) == ("auto", tau)
+    with pytest.raises(ValueError, match="auto"):
+        NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="median")

@@ -86,6 +86,7 @@ class NSRCollector:
         self._episodes: list[dict[str, list]] = []
         self._views: list[np.ndarray] = []
         self._targets: list[np.ndarray] = []
+        self._expert_values: list[np.ndarray] = []
 
     @property
     def n_episodes(self) -> int:
@@ -121,6 +122,7 @@ class NSRCollector:
             targets[:end, i] = n_step_returns(rewards[:end, i], self.gamma, self.n_step, bootstrap, terminated)
         self._views.append(np.array(episode["views"]))
         self._targets.append(targets)
+        self._expert_values.append(values[:length])
         for key in episode:
             episode[key] = []
 
@@ -129,10 +131,39 @@ class NSRCollector:
         # playing it is reset when the model is loaded.
         return {**self.__dict__, "_episodes": []}
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # Collectors saved before the expert values were kept: theirs are unknown (NaN).
+        state.setdefault("_expert_values", [np.full(targets.shape, np.nan, dtype=np.float32) for targets in state["_targets"]])
+        self.__dict__.update(state)
+
     def samples(self) -> tuple[np.ndarray, np.ndarray]:
         """The finished episodes' views (n, n_agents, *view) and targets (n, n_agents); NaN where an agent had
         already finished (its view no longer belongs to its episode)."""
         return np.concatenate(self._views), np.concatenate(self._targets)
+
+    def expert_values(self) -> np.ndarray:
+        """``q_i(s_i, pi_i(s_i))`` of each agent's expert at the views of :meth:`samples`, shape (n, n_agents)."""
+        return np.concatenate(self._expert_values)
+
+
+def two_class_threshold(distances: np.ndarray) -> float:
+    """
+    The threshold that splits ``distances`` (positive) into two classes best on a log scale (Otsu's method on
+    ``log D``: the split that maximises the variance between the classes), as the geometric mean of the
+    largest value below it and the smallest above it. D is small where an agent's team task agrees with its
+    source task and large where the others interfere; on a log scale the two form two groups whatever the
+    task's reward scale.
+    """
+    logs = np.sort(np.log(np.asarray(distances, dtype=np.float64)))
+    if logs.size < 2 or logs[0] == logs[-1]:
+        raise ValueError(f"need at least two different distances, got {logs.size}")
+    n = np.arange(1, logs.size)  # the size of the lower class for each split
+    sums = np.cumsum(logs)[:-1]
+    low_mean, high_mean = sums / n, (logs.sum() - sums) / (logs.size - n)
+    between = n * (logs.size - n) * (low_mean - high_mean) ** 2
+    between[logs[1:] == logs[:-1]] = -1.0  # a split must fall between two different values
+    k = int(np.argmax(between))
+    return float(np.exp((logs[k] + logs[k + 1]) / 2))
 
 
 class NSRModel(nn.Module):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -16,7 +17,7 @@ from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
 from sb3_nsr.registration import team_tasks
 from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
-from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel
+from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel, two_class_threshold
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
@@ -25,6 +26,8 @@ from wrappers.info_keys import EXPERTS, ROUTE, RULES
 
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
+#: ``nsr_tau`` chosen from the NSR phase's distances.
+AUTO = "auto"
 
 
 class NSRValueTransfer(RoutedTeam):
@@ -50,7 +53,9 @@ class NSRValueTransfer(RoutedTeam):
 
     :param nsr_tau: the paper's similarity threshold tau: the experts act where ``D <= nsr_tau``; a number, or a
         schedule as SB3 takes one (a function of the remaining progress, from 1 to 0; the zoo's ``lin_<x>``),
-        read at every env step (``current_nsr_tau``, logged as ``nsr/tau``)
+        read at every env step (``current_nsr_tau``, logged as ``nsr/tau``), or ``"auto"``: at the end of the NSR
+        phase, the split of D on the phase's own states into two classes on a log scale
+        (:func:`sb3_nsr.transfer.nsr.two_class_threshold`), kept in ``auto_nsr_tau`` and saved with the model
     :param n_step: N, the window of the N-step returns
     :param delta: probability that an agent follows its expert during the NSR phase
     :param nsr_steps: env steps of the NSR phase
@@ -96,7 +101,7 @@ class NSRValueTransfer(RoutedTeam):
         max_grad_norm: float = 10,
         double_q: bool = True,
         loss: str = "mse",
-        nsr_tau: float | Schedule = 1.0,
+        nsr_tau: float | Schedule | str = 1.0,
         n_step: int = 1,
         delta: float = 0.8,
         nsr_steps: int = 10_000,
@@ -119,6 +124,8 @@ class NSRValueTransfer(RoutedTeam):
             raise ValueError(f"routing_rule must be one of {RULES}, got {routing_rule!r}")
         if n_step < 1:
             raise ValueError(f"n_step must be at least 1, got {n_step}")
+        if isinstance(nsr_tau, str) and nsr_tau != AUTO:
+            raise ValueError(f"nsr_tau must be a number, a schedule or {AUTO!r}, got {nsr_tau!r}")
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
         if nsr_bootstrap == "executed":
@@ -135,6 +142,7 @@ class NSRValueTransfer(RoutedTeam):
         self.nsr_kwargs = dict(nsr_kwargs or {})
         self.nsr_reset_options = None if nsr_reset_options is None else dict(nsr_reset_options)
         self.nsr_fitted = False
+        self.auto_nsr_tau: float | None = None  # with nsr_tau="auto": chosen at the end of the NSR phase
         # Saved with the model (unlike what _setup_model builds): a loaded model goes on counting and fitting.
         self.routed_agent_steps = 0
         self.learning_agent_steps = 0
@@ -187,8 +195,11 @@ class NSRValueTransfer(RoutedTeam):
 
     @property
     def current_nsr_tau(self) -> float:
-        """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is."""
+        """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is (with
+        ``"auto"``: the one chosen, NaN before the NSR phase has ended)."""
         tau = self.nsr_tau
+        if tau == AUTO:
+            return math.nan if self.auto_nsr_tau is None else self.auto_nsr_tau
         return float(tau(self._current_progress_remaining) if callable(tau) else tau)
 
     def _on_step(self) -> None:
@@ -244,8 +255,20 @@ class NSRValueTransfer(RoutedTeam):
         losses = self.nsr_model.fit(views, targets, seed=self.seed, **self._nsr_fit_kwargs)
         self.logger.record("nsr/fit_loss", losses[-1])
         self.logger.record("nsr/fit_samples", len(views))
+        if self.nsr_tau == AUTO:
+            self.auto_nsr_tau = self._auto_tau(views, targets)
+            self.logger.record("nsr/auto_tau", self.auto_nsr_tau)
         self.nsr_fitted = True
         self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
+
+    def _auto_tau(self, views: np.ndarray, targets: np.ndarray) -> float:
+        """``nsr_tau="auto"``: D of the fitted NSR networks on the NSR phase's states, split in two classes."""
+        networks = self.nsr_model.numpy_networks()
+        nsr_values = np.stack([net(views[:, i])[:, 0] for i, net in enumerate(networks)], axis=1)
+        distances = np.abs(nsr_values - self._nsr_collector.expert_values())
+        # States where an agent had finished belong to no episode of its own (NaN targets); D of exactly 0 has no log.
+        distances = distances[~np.isnan(targets) & (distances > 0)]
+        return two_class_threshold(distances)
 
     def compute_loss(self, replay_data: Any) -> th.Tensor:
         if self.nsr_bootstrap == "greedy":
