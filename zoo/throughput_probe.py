@@ -53,22 +53,15 @@ def main() -> None:
     manager.setup()
     model = manager._new_model(manager.create_envs(manager.n_envs))
     totals = {"updates": 0.0}
-    n_updates = [0]
-    train = model.train
-
-    def counted_train(gradient_steps: int, *train_args, **kwargs):
-        n_updates[0] += gradient_steps
-        return train(gradient_steps, *train_args, **kwargs)
-
-    model.train = timed(totals, "updates", counted_train)
+    model.train = timed(totals, "updates", model.train)
     start = time.perf_counter()
     model.learn(args.steps)
     seconds = time.perf_counter() - start
     print(json.dumps({
         "checkout": sb3_nsr.__file__,
         "steps_per_second": args.steps / seconds,
-        "update_ms": 1e3 * totals["updates"] / max(n_updates[0], 1),
-        "n_updates": n_updates[0],
+        "update_ms": 1e3 * totals["updates"] / max(model._n_updates, 1),
+        "n_updates": model._n_updates,
         "seconds": seconds,
     }))  # fmt: skip
 

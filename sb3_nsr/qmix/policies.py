@@ -110,15 +110,13 @@ def _first_layer(module: nn.Module) -> nn.Linear:
 def pack_separate_layout(state_dict: dict[str, th.Tensor], prefix: str = "") -> None:
     """Rewrite, in place, the weights of a :class:`QMixer` saved with one module per function of the state."""
     two_layers = f"{prefix}hyper_w_1.0.weight" in state_dict
-    first = {name: f"{prefix}{name}." for name in ("hyper_w_1", "hyper_w_final", "hyper_b_1")}
-    if two_layers:
-        first.update({name: f"{prefix}{name}.0." for name in ("hyper_w_1", "hyper_w_final")})
-    first["state_value"] = f"{prefix}state_value.0."
-    second = {"state_value.2": "value_out"}
-    if two_layers:
-        second.update({"hyper_w_1.2": "w_1_out", "hyper_w_final.2": "w_final_out"})
+    hypernet_first = "0." if two_layers else ""
+    first = {"hyper_w_1": f"hyper_w_1.{hypernet_first}", "hyper_w_final": f"hyper_w_final.{hypernet_first}",
+             "hyper_b_1": "hyper_b_1.", "state_value": "state_value.0."}  # fmt: skip
+    second = {"state_value.2": "value_out", **({"hyper_w_1.2": "w_1_out", "hyper_w_final.2": "w_final_out"} if two_layers else {})}
     for kind in ("weight", "bias"):
-        state_dict[f"{prefix}state_in.{kind}"] = th.cat([state_dict.pop(first[name] + kind) for name in state_in_layout(two_layers)])
+        layers = [state_dict.pop(f"{prefix}{first[name]}{kind}") for name in state_in_layout(two_layers)]
+        state_dict[f"{prefix}state_in.{kind}"] = th.cat(layers)
         for old, new in second.items():
             state_dict[f"{prefix}{new}.{kind}"] = state_dict.pop(f"{prefix}{old}.{kind}")
 
