@@ -22,3 +22,18 @@ def check_small_image_env():
         assert all("minimal resolution for an image is 36x36" in m for m in messages), messages
 
     return check
+
+
+@pytest.fixture(scope="session")
+def postgres():
+    """A PostgreSQL server of the test session's own (``services`` tests); never skipped: without the server's
+    binaries the tests that need it fail, saying how to install them."""
+    from postgres_server import INSTALL_HINT, PostgresServer, postgres_bindir
+
+    bindir = postgres_bindir()
+    if bindir is None:
+        pytest.fail(f"no PostgreSQL server binaries (initdb, pg_ctl): {INSTALL_HINT}")
+    server = PostgresServer(bindir)
+    server.start()
+    yield server
+    server.stop()

@@ -455,7 +455,7 @@ class RecordExecuted(BaseCallback):
         return True
 
 
-@pytest.mark.parametrize(("nsr_tau", "routed"), [(1e9, True), (-1.0, False)])
+@pytest.mark.parametrize(("nsr_tau", "routed"), [(1e9, True), (0.0, False)])  # tau 0: only where D is exactly 0
 def test_nsr_vdn_buffer_stores_the_executed_action(nsr_tau, routed):
     model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=nsr_tau, nsr_steps=100, seed=0,
                    nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))

@@ -218,6 +218,28 @@ def test_optimize_two_workers_one_journal(tmp_path):
     assert len(optuna.load_study(study_name="s", storage=storage).trials) == 5
 
 
+@pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning", "ignore:Heartbeat of storage")
+def test_the_journal_file_beats_and_a_silent_trial_is_failed_and_queued_again(tmp_path):
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
+
+    from zoo.study_storage import HEARTBEAT_ATTR, HeartbeatJournalStorage
+
+    storage = HeartbeatJournalStorage(str(tmp_path / "study.journal"), heartbeat_interval=1, grace_period=10,
+                                      heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=1))  # fmt: skip
+    study = optuna.create_study(storage=storage)
+    beating, silent = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)}), study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    storage.record_heartbeat(beating._trial_id)
+    storage.set_trial_system_attr(silent._trial_id, HEARTBEAT_ATTR, time.time() - 11)  # silent for longer than the grace period
+    assert storage._get_stale_trial_ids(study._study_id) == [silent._trial_id]
+
+    optuna.storages.fail_stale_trials(study)  # what study.optimize does before each new trial
+    states = [t.state for t in study.trials]
+    assert states == [TrialState.RUNNING, TrialState.FAIL, TrialState.WAITING]
+    assert study.trials[2].params == study.trials[1].params and study.trials[2].system_attrs["failed_trial"] == 1
+    study.tell(beating, 1.0)
+    storage.record_heartbeat(beating._trial_id)  # a last beat after the trial ended is harmless
+
+
 def test_failed_and_nan_trials_are_pruned(tmp_path):
     """A registered algorithm (register_algo, no CLI change) whose sampler breaks trials in every way."""
 
@@ -372,6 +394,11 @@ BAD_INPUTS = [
     (["--algo", "vdn", "--env", "GridWorldMap1-v0", "-i", "{bad}/other.zip"], "cannot load"),
     (["--algo", "vdn", "--env", "GridWorldMap2-v0", "-i", "{run}/GridWorldMap1-v0.zip"], "Observation spaces do not match"),
     (["--algo", "qmix", "--env", "GridWorldMap1-v0", "-i", "{run}/GridWorldMap1-v0.zip"], "not a qmix model"),
+    # issue 19's three, through the real CLI
+    (["--algo", "qmix", "--env", "GridWorldMap1-v0", "-params", "batch_size:0"], "batch_size must be at least 1, got 0"),
+    (["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-params", "nsr_tau:-1"], "nsr_tau must be at least 0, got -1"),
+    (["--algo", "qmix", "--env", "GridWorldMap1-v0", "-optimize", "--storage", "/nonexistent/dir/x.db"],
+     "for an SQLite database pass sqlite:////nonexistent/dir/x.db"),
 ]
 
 
@@ -386,6 +413,76 @@ def test_bad_input(trained, bad_files, args, message):
     errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
     assert len(errors) == 1 and message in errors[0], result.stderr
     assert snapshot(log) == before  # no new folder, nothing overwritten
+
+
+#: Every range of sb3_nsr.common.ranges.RANGES, one bad value each: (algo, -params item, the error's words).
+BAD_RANGES = [
+    ("qmix", "learning_rate:0", "learning_rate must be positive"),
+    ("qmix", "learning_rate:lin_-0.001", "learning_rate must be positive, got -0.001 (its schedule at the start"),
+    ("qmix", "buffer_size:0", "buffer_size must be at least 1"),
+    ("qmix", "learning_starts:-1", "learning_starts must be at least 0"),
+    ("vdn", "batch_size:0", "batch_size must be at least 1"),
+    ("qmix", "tau:0", "tau must be in (0, 1]"),
+    ("qmix", "tau:1.5", "tau must be in (0, 1]"),
+    ("qmix", "gamma:1.1", "gamma must be in [0, 1]"),
+    ("qmix", "train_freq:0", "train_freq must be at least 1"),
+    ("qmix", "train_freq:(0, 'episode')", "train_freq must be at least 1"),
+    ("qmix", "gradient_steps:0", "gradient_steps must be at least 1, or -1"),
+    ("qmix", "target_update_interval:0", "target_update_interval must be at least 1"),
+    ("qmix", "exploration_fraction:1.5", "exploration_fraction must be in [0, 1]"),
+    ("qmix", "exploration_initial_eps:-0.1", "exploration_initial_eps must be in [0, 1]"),
+    ("qmix", "exploration_final_eps:2", "exploration_final_eps must be in [0, 1]"),
+    ("qmix", "max_grad_norm:0", "max_grad_norm must be positive"),
+    ("nsr_vdn", "nsr_tau:-0.5", "nsr_tau must be at least 0"),
+    ("nsr_vdn", "nsr_tau:lin_-1.0", "nsr_tau must be at least 0, got -1.0 (its schedule at the start"),
+    ("nsr_qmix", "n_step:0", "n_step must be at least 1"),
+    ("nsr_qmix", "delta:1.5", "delta must be in [0, 1]"),
+    ("nsr_qmix", "nsr_steps:0", "nsr_steps must be at least 1"),
+    ("dvft_qmix", "pretrain_steps:-1", "pretrain_steps must be at least 0"),
+    ("dvft_qmix", "pretrain_epsilon:1.5", "pretrain_epsilon must be in [0, 1]"),
+    ("dvft_vdn", "alpha:2", "alpha must be in [0, 1]"),
+]
+BAD_STORAGE_AND_FLAGS = [
+    (["--storage", "/nonexistent/dir/study.journal"], "the folder '/nonexistent/dir' does not exist"),
+    (["--storage", "{log}"], "is a folder; pass the journal file's path"),
+    (["--storage", "{log}/study.sqlite3"], "for an SQLite database pass sqlite:///"),
+    (["--storage", "not a url://x"], "is not a database URL"),
+    (["--heartbeat-interval", "-1"], "--heartbeat-interval and --max-retry must be at least 0"),
+    (["--max-retry", "-1"], "--heartbeat-interval and --max-retry must be at least 0"),
+    (["--heartbeat-interval", "5", "--grace-period", "5"], "--grace-period must be longer than --heartbeat-interval"),
+]
+
+
+def test_every_range_has_a_bad_input_case():
+    from sb3_nsr.common.ranges import RANGES
+
+    assert {item.split(":")[0] for _, item, _ in BAD_RANGES} == set(RANGES)
+
+
+def _refused_in_one_line(argv, log, capsys) -> str:
+    """``zoo.train``'s main in this process (the CLI's path but the interpreter's start): status 2, one line."""
+    from zoo.train import main
+
+    before = snapshot(log)
+    capsys.readouterr()
+    assert main([*map(str, argv), "-f", str(log), "-n", "100", "-v", "0"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith("error: "), err
+    assert snapshot(log) == before
+    return err
+
+
+@pytest.mark.parametrize("algo, item, message", BAD_RANGES, ids=[item for _, item, _ in BAD_RANGES])
+def test_a_value_out_of_its_range_is_refused(tmp_path, capsys, algo, item, message):
+    err = _refused_in_one_line(["--algo", algo, "--env", "GridWorldMap1-v0", "-params", item], tmp_path, capsys)
+    assert message in err
+
+
+@pytest.mark.parametrize("args, message", BAD_STORAGE_AND_FLAGS, ids=[m for _, m in BAD_STORAGE_AND_FLAGS])
+def test_a_bad_storage_or_heartbeat_flag_is_refused(tmp_path, capsys, args, message):
+    args = [a.format(log=tmp_path) for a in args]
+    err = _refused_in_one_line(["--algo", "qmix", "--env", "GridWorldMap1-v0", "-optimize", *args], tmp_path, capsys)
+    assert message in err
 
 
 def test_demo_prints_what_a_person_wants_to_know(tmp_path, capsys):

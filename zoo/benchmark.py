@@ -2,9 +2,10 @@
 
     python -m zoo.benchmark --suite paper [--seeds 5] [--budget small|full] [--workers 2] [--out DIR]
                             [--only grid_map1 ...] [--algos nsr_vdn ...] [-params k:v ...] [--report-only]
-                            [--threshold-from benchmarks/paper_full]
+                            [--threshold-from benchmarks/paper_full] [--launcher local|ray [--address auto]]
 
 Each experiment trains every algorithm on one task, each seed in its own process (``--workers`` at a time),
+or as one task of a Ray cluster (``--launcher ray``, :func:`ray_launcher`: the same folders and resuming),
 from the algorithm's shipped entry of ``hyperparams/<algo>.yml``. The total steps include the NSR phase and
 DVFT's pre-training, as in the paper. Every ``budget / 20`` steps the greedy team plays evaluation episodes;
 the transfer learners play under their router, as they act. SB3's ``EvalCallback`` writes the curve to
@@ -32,13 +33,16 @@ its best final returns then set the variant's thresholds, so that the steps to 9
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import multiprocessing
 import os
 import platform
 import sys
+import tempfile
 import time
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -172,17 +176,69 @@ def plan(
     return jobs
 
 
+def run_job_elsewhere(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """
+    :func:`run_job` in a scratch folder of the machine it runs on. Returns its result and the files of its run
+    folder, for the caller to write where :func:`run_job` would have: a cluster's nodes need not share a disk.
+    """
+    with tempfile.TemporaryDirectory(prefix="sb3-nsr-run-") as scratch:
+        result = run_job(replace(job, run_dir=scratch))
+        files = {str(path.relative_to(scratch)): path.read_bytes() for path in Path(scratch).rglob("*") if path.is_file()}
+    return result, files
+
+
+def write_run_files(run_dir: Path, files: dict[str, bytes]) -> None:
+    """``result.json`` last: a run folder counts as finished only once everything else is in it."""
+    for name in sorted(files, key=lambda name: name == "result.json"):
+        path = run_dir / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(files[name])
+
+
 def _init_worker() -> None:
     import torch as th
 
     th.set_num_threads(1)
 
 
-def run_suite(jobs: list[Job], workers: int, log: Path) -> None:
+def local_launcher(jobs: list[Job], workers: int) -> Iterator[dict[str, Any]]:
+    """Each run in a process of a local pool, ``workers`` at a time; results as the runs end."""
+    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
+    with context.Pool(workers, initializer=_init_worker) as pool:
+        yield from pool.imap_unordered(run_job, jobs)
+
+
+def ray_launcher(jobs: list[Job], workers: int, address: str | None = None) -> Iterator[dict[str, Any]]:
     """
-    Run the unfinished jobs, ``workers`` processes at a time, reporting each as it ends.
+    Each run as one Ray task of one CPU: on a local Ray instance of ``workers`` CPUs, or on the cluster at
+    ``address`` (``auto``: the one this machine belongs to), which decides how many run at once. Ray retries a
+    task whose worker died (up to three times); the run folders are written here, as the runs end.
+    """
+    import ray
+
+    if address:
+        ray.init(address=address)
+    else:
+        ray.init(num_cpus=workers, include_dashboard=False)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=3)(run_job_elsewhere)
+        pending = {remote.remote(job): job for job in jobs}
+        while pending:
+            (ready,), _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(ready)
+            result, files = ray.get(ready)
+            write_run_files(Path(job.run_dir), files)
+            yield result
+    finally:
+        ray.shutdown()
+
+
+def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local", address: str | None = None) -> None:
+    """
+    Run the unfinished jobs, ``workers`` at a time, reporting each as it ends.
 
     :param log: JSON file of this invocation, rewritten after every run (a killed invocation keeps its time)
+    :param launcher: ``"local"`` (a process pool) or ``"ray"`` (:func:`ray_launcher`, at ``address``)
     """
     from tqdm import tqdm
 
@@ -190,13 +246,15 @@ def run_suite(jobs: list[Job], workers: int, log: Path) -> None:
     print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already finished, {len(todo)} to go", flush=True)
     if not todo:
         return
-    invocation = {"date": time.strftime("%Y-%m-%d %H:%M"), "workers": workers, "finished_runs": 0, "wall_s": 0.0,
-                  "machine": f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.python_version()}"}  # fmt: skip
+    invocation = {"date": time.strftime("%Y-%m-%d %H:%M"), "workers": workers, "launcher": launcher, "finished_runs": 0,
+                  "wall_s": 0.0, "machine": f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.python_version()}"}  # fmt: skip
+    if address:
+        invocation["address"] = address
     log.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
-    with context.Pool(workers, initializer=_init_worker) as pool, tqdm(total=len(todo), unit="run") as bar:
-        for result in pool.imap_unordered(run_job, todo):
+    results = ray_launcher(todo, workers, address) if launcher == "ray" else local_launcher(todo, workers)
+    with tqdm(total=len(todo), unit="run") as bar:
+        for result in results:
             bar.update()
             invocation.update(finished_runs=bar.n, wall_s=round(time.perf_counter() - start, 1))
             log.write_text(json.dumps(invocation) + "\n")
@@ -396,13 +454,18 @@ def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
         seconds = [r["seconds"] for r in results if r["experiment"] == experiment.name]
         lines.append(f"| {experiment.name} | {len(seconds)} | {sum(seconds) / 3600:.2f} |")
     wall = [json.loads(p.read_text()) for p in sorted(out.glob("invocations/*.json"))]
-    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min, {w['finished_runs']} runs, {w['workers']} workers on "
-                         f"{w['machine']} ({w['date']})" for w in wall)  # fmt: skip
+    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min, {w['finished_runs']} runs, {launched_by(w)} ({w['date']})" for w in wall)
     total = sum(r["seconds"] for r in results) / 3600
     lines += ["", f"{len(results)} runs, {total:.2f} process-hours of training; the invocations took "
               f"{sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all "
               f"({sessions or 'none recorded'})."]  # fmt: skip
     return lines
+
+
+def launched_by(invocation: dict[str, Any]) -> str:
+    if invocation.get("launcher") == "ray":
+        return f"Ray cluster at {invocation['address']}" if invocation.get("address") else f"local Ray, {invocation['workers']} CPUs"
+    return f"{invocation['workers']} workers on {invocation['machine']}"
 
 
 def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold_from: Path | None = None) -> Path:
@@ -439,7 +502,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--suite", choices=sorted(SUITES), default="paper")
     parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0, 1, ...)")
     parser.add_argument("--budget", choices=("small", "full"), default="full")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=2, help="runs at a time (with --launcher ray, the local instance's CPUs)")
+    parser.add_argument("--launcher", choices=("local", "ray"), default="local",
+                        help="a local process pool, or one Ray task per run (pip install 'sb3-nsr[distributed]')")
+    parser.add_argument("--address", default=None, help="with --launcher ray: the cluster (auto, or host:port); "
+                        "default a local Ray instance")
     parser.add_argument("--out", type=Path, default=None, help="results folder (default benchmarks/<suite>_<budget>)")
     parser.add_argument("--only", nargs="+", default=None, help="experiment names")
     parser.add_argument("--algos", nargs="+", choices=ALL_ALGOS, default=None, help="run only these algorithms")
@@ -448,6 +515,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threshold-from", type=Path, default=None, help="the folder whose best final returns set the thresholds")
     add_task_arguments(parser)
     args = parser.parse_args(argv)
+    if args.address and args.launcher != "ray":
+        parser.error("--address needs --launcher ray")
+    if args.launcher == "ray" and importlib.util.find_spec("ray") is None:
+        parser.error("--launcher ray needs Ray: pip install 'sb3-nsr[distributed]'")
     task_modules = (tuple(args.gym_packages), tuple(map(str, args.layout)))
     try:
         import_task_modules(*task_modules)  # algorithms a user registers (zoo.registry.register_algo) too
@@ -466,7 +537,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.report_only:
         log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
         jobs = plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos, task_modules)
-        run_suite(jobs, args.workers, log)
+        run_suite(jobs, args.workers, log, args.launcher, args.address)
     path = report(args.suite, SUITES[args.suite], out, args.threshold_from)
     print(path.read_text())
     return 0

@@ -32,9 +32,8 @@ from zoo.callbacks import RoutedEvalCallback, TrialEvalCallback
 from zoo.hyperparams import UsageError
 from zoo.hyperparams_opt import merge
 from zoo.registry import ALGOS, AlgoEntry
+from zoo.study_storage import check_storage, describe_url, open_storage
 from zoo.user_tasks import import_task_modules
-
-IN_MEMORY = ("memory", ":memory:")
 
 
 def make_env(env_id: str, gym_packages: tuple[str, ...] = (), layouts: tuple[str, ...] = (), **kwargs: Any) -> gym.Env:
@@ -102,6 +101,8 @@ class ExperimentManager:
         args = self.args
         self.entry = get_algo(self.algo)
         check_env_id(self.env_id)
+        if args.optimize_hyperparameters:
+            check_storage(args.storage)
         algo_class = self.entry.algo_class
         source = str(Path(args.conf_file) if args.conf_file else hp.hyperparams_file(self.algo))
         raw = hp.load_entry(self.algo, self.env_id, args.conf_file)
@@ -264,22 +265,10 @@ class ExperimentManager:
         return model
 
     # ------------------------------------------------------------------------------------------- optuna
-    def study_paths(self) -> tuple[str, Path, Any]:
-        """The study name, the report folder and the storage (a journal file under the log folder by default)."""
-        args = self.args
-        study_name = args.study_name or f"{self.algo}_{self.env_id}"
-        report_dir = self.log_folder / self.algo / f"report_{self.env_id}_{study_name}"
-        storage: Any = args.storage
-        if storage is None or ("://" not in storage and storage not in IN_MEMORY):
-            from optuna.storages import JournalStorage
-            from optuna.storages.journal import JournalFileBackend
-
-            path = Path(storage) if storage else report_dir / "study.journal"
-            path.parent.mkdir(parents=True, exist_ok=True)
-            storage = JournalStorage(JournalFileBackend(str(path)))
-        elif storage in IN_MEMORY:
-            storage = None
-        return study_name, report_dir, storage
+    def study_paths(self) -> tuple[str, Path]:
+        """The study name and the report folder (which holds the default journal file)."""
+        study_name = self.args.study_name or f"{self.algo}_{self.env_id}"
+        return study_name, self.log_folder / self.algo / f"report_{self.env_id}_{study_name}"
 
     def objective(self, trial: optuna.Trial) -> float:
         """Train with sampled hyperparameters; a crash or a NaN makes the trial pruned, so the study goes on."""
@@ -320,7 +309,7 @@ class ExperimentManager:
         from optuna.trial import TrialState
 
         args = self.args
-        study_name, report_dir, storage = self.study_paths()
+        study_name, report_dir = self.study_paths()
         if self.entry.sampler is None:
             raise UsageError(f"{self.algo} has no Optuna sampler")
         if args.sampler == "random":
@@ -335,12 +324,17 @@ class ExperimentManager:
         if args.verbose < 1:
             optuna.logging.set_verbosity(optuna.logging.WARNING)
         try:
+            storage, where = open_storage(args.storage, report_dir / "study.journal", args.heartbeat_interval,
+                                          args.grace_period, args.max_retry)  # fmt: skip
             study = optuna.create_study(
                 study_name=study_name, storage=storage, sampler=sampler, pruner=pruner, direction="maximize", load_if_exists=True
             )
-        except Exception as exc:  # a bad URL, a missing database driver, a server that does not answer
-            raise UsageError(f"cannot open the Optuna storage {args.storage!r}: {type(exc).__name__}: {exc}") from None
-        print(f"Study {study_name!r} ({'in memory' if storage is None else storage if isinstance(storage, str) else 'journal file'})")
+        except Exception as exc:  # a missing database driver, a server that does not answer, a bad password
+            shown = describe_url(args.storage) if "://" in (args.storage or "") else args.storage
+            hint = " (PostgreSQL: pip install 'sb3-nsr[postgresql]', a postgresql+psycopg:// URL)" if isinstance(exc, ImportError) else ""
+            message = " ".join(str(exc).split())  # one line: drivers' messages span several
+            raise UsageError(f"cannot open the Optuna storage {shown!r}: {type(exc).__name__}: {message}{hint}") from None
+        print(f"Study {study_name!r} in {where}", flush=True)
         callbacks = []
         counted = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
         if args.max_total_trials is not None:

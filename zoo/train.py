@@ -68,8 +68,13 @@ def get_parser() -> argparse.ArgumentParser:
     add("--pruner", choices=["median", "halving", "none"], default="median", help="Optuna pruner")
     add("--n-startup-trials", type=int, default=10, help="trials before the sampler and pruner start working")
     add("--n-evaluations", type=int, default=20, help="evaluations per trial (reported to the pruner)")
-    add("--storage", default=None, help="Optuna storage: a URL (sqlite:///, postgresql://), a .journal file or 'memory'")
+    add("--storage", default=None, help="Optuna storage: a URL (postgresql+psycopg://, sqlite:///), a journal file "
+        "in an existing folder, or 'memory' (default: a journal file in the report folder)")
     add("--study-name", default=None, help="study name (default <algo>_<env>)")
+    add("--heartbeat-interval", type=int, default=60, help="seconds between a running trial's heartbeats (0: none)")
+    add("--grace-period", type=int, default=None, help="seconds without a heartbeat before a trial is failed and "
+        "retried (default: twice the interval)")
+    add("--max-retry", type=int, default=3, help="how many times a dead worker's trial is retried")
     add("-v", "--verbose", type=int, default=1, help="verbosity (0: none, 1: training info)")
     return parser
 
@@ -90,6 +95,10 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.n_evaluations < 1 or args.n_eval_envs < 1 or args.eval_episodes < 1:
             raise UsageError("--n-evaluations, --n-eval-envs and --eval-episodes must be at least 1")
+        if args.heartbeat_interval < 0 or args.max_retry < 0:
+            raise UsageError("--heartbeat-interval and --max-retry must be at least 0")
+        if args.grace_period is not None and args.grace_period <= args.heartbeat_interval:
+            raise UsageError("--grace-period must be longer than --heartbeat-interval")
         manager = ExperimentManager(args)
         manager.setup()
         if args.optimize_hyperparameters:

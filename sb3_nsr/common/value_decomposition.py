@@ -17,6 +17,7 @@ from stable_baselines3.common.utils import LinearSchedule, polyak_update
 from torch.nn import functional as F
 
 from sb3_nsr.common.policies import TeamQNetwork, TeamQPolicy, check_team_spaces
+from sb3_nsr.common.ranges import check_ranges
 from wrappers.info_keys import EXECUTED_ACTION
 
 SelfValueDecomposition = TypeVar("SelfValueDecomposition", bound="ValueDecomposition")
@@ -109,6 +110,13 @@ class ValueDecomposition(OffPolicyAlgorithm):
     ) -> None:
         if loss not in LOSSES:
             raise ValueError(f"Unknown loss {loss!r}, expected one of {sorted(LOSSES)}")
+        check_ranges(
+            learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts, batch_size=batch_size,
+            tau=tau, gamma=gamma, train_freq=train_freq, gradient_steps=gradient_steps,
+            target_update_interval=target_update_interval, exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps, exploration_final_eps=exploration_final_eps,
+            max_grad_norm=max_grad_norm,
+        )
         if isinstance(policy, str):
             # Resolved here because SB3 reserves the names "MlpPolicy"/"CnnPolicy" for non-Dict observations,
             # while every team policy reads the joint adapter's Dict.

@@ -10,6 +10,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_nsr.common.policies import TeamQPolicy
+from sb3_nsr.common.ranges import check_ranges
 from sb3_nsr.common.value_decomposition import LOSSES
 from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
@@ -74,8 +75,7 @@ class DirectValueTransfer(RoutedTeam):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if not 0.0 <= alpha <= 1.0:
-            raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+        check_ranges(pretrain_steps=pretrain_steps, alpha=alpha, pretrain_epsilon=pretrain_epsilon)
         self.pretrain_steps = pretrain_steps
         self.alpha = alpha
         self.pretrain_epsilon = pretrain_epsilon

@@ -12,6 +12,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_nsr.common.policies import TeamQPolicy
+from sb3_nsr.common.ranges import check_ranges
 from sb3_nsr.common.value_decomposition import LOSSES
 from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
@@ -122,10 +123,9 @@ class NSRValueTransfer(RoutedTeam):
             raise ValueError(f"nsr_target must be one of {TARGETS}, got {nsr_target!r}")
         if routing_rule not in RULES:
             raise ValueError(f"routing_rule must be one of {RULES}, got {routing_rule!r}")
-        if n_step < 1:
-            raise ValueError(f"n_step must be at least 1, got {n_step}")
         if isinstance(nsr_tau, str) and nsr_tau != AUTO:
             raise ValueError(f"nsr_tau must be a number, a schedule or {AUTO!r}, got {nsr_tau!r}")
+        check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps)
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
         if nsr_bootstrap == "executed":
