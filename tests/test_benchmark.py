@@ -151,3 +151,62 @@ def test_a_tau_schedule_or_auto_through_the_benchmark(tmp_path, nsr_tau):
     assert benchmark.main(argv) == 0
     (result,) = tmp_path.glob("runs/grid_map1/nsr_vdn/seed_0/result.json")
     assert json.loads(result.read_text())["overrides"]["nsr_tau"] == nsr_tau
+
+
+# ------------------------------------------------------------------------------------------------ transfer metrics
+def test_transfer_metrics_by_hand():
+    from zoo.transfer_metrics import transfer_metrics
+
+    timesteps = np.array([1_000, 2_000, 3_000, 4_000])
+    plain = np.array([[0, 2, 4, 6], [0, 2, 4, 8], [0, 4, 6, 10], [0, 0, 0, 0]], dtype=float)
+    transfer = np.array([[5, 9, 10, 10], [5, 9, 9, 10], [6, 10, 10, 10], [0, 5, 9, 9]], dtype=float)
+    m = transfer_metrics(timesteps, plain, transfer, floor=0.0, best=10.0, threshold=9.0, jump_index=1, final_points=2, reps=500)
+    # The IQM of 4 seeds is the mean of the middle two.
+    expected = {
+        "plain return at the jump point": 2.0,  # [0, 2, 2, 4]
+        "return at the jump point": 9.0,  # [5, 9, 9, 10]
+        "jump start": 7.0,
+        "plain final return": 5.5,  # the last two evaluations: [0, 5, 6, 8]
+        "final return": 9.75,  # [9, 9.5, 10, 10]
+        "final return difference": 4.25,
+        "plain steps to threshold": 4_000.0,  # never reached 9 (or only at the last step): the budget
+        "steps to threshold": 2_000.0,  # [2000, 2000, 2000, 3000]
+        "time ratio": 2.0,
+        "plain area": (0.3 + 1 / 3) / 2,  # trapezoids / 3000 steps: [0, 0.3, 1/3, 0.5]
+        "area": (0.85 + 2.65 / 3) / 2,  # [1.85/3, 0.85, 2.65/3, 2.8/3]
+        "area ratio": (0.85 + 2.65 / 3) / (0.3 + 1 / 3),
+    }
+    assert {name: round(e.point, 6) for name, e in m.items()} == {name: round(v, 6) for name, v in expected.items()}
+    assert m["plain steps to threshold"].censored and m["time ratio"].censored and not m["steps to threshold"].censored
+    assert m["plain steps to threshold"].low == m["plain steps to threshold"].high == 4_000  # every seed the same
+    # Each interval lies within what resampling the seeds can give: the jump start, for one, within the largest
+    # and smallest differences of a transfer and a plain seed (10 - 0 and 5 - 4).
+    assert -4.0 <= m["jump start"].low < m["jump start"].high <= 10.0
+    assert 9.0 <= m["final return"].low < m["final return"].high <= 10.0
+    assert 2_000 <= m["steps to threshold"].low < m["steps to threshold"].high <= 3_000
+    # Plain seed 3 never leaves a random team's level: resamples of it alone have no area, so no area ratio.
+    assert str(m["area ratio"]) == "2.74 [n/a]"
+    np.random.seed(123)  # the resamples are seeded, whatever numpy's global state: a rerun report is the same
+    again = transfer_metrics(timesteps, plain, transfer, 0.0, 10.0, 9.0, 1, final_points=2, reps=500)
+    assert {name: str(e) for name, e in again.items()} == {name: str(e) for name, e in m.items()}
+
+    # An NSR learner's final return is its team's alone, when given.
+    alone = transfer - 5.0
+    m = transfer_metrics(timesteps, plain, transfer, 0.0, 10.0, 9.0, 1, transfer_final=alone, final_points=2, reps=200)
+    assert m["final return"].point == pytest.approx(4.75) and m["steps to threshold"].point == 2_000.0
+
+
+def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
+    three = {"vdn": curves([[-10, -8, -6, -4], [-10, -9, -7, -5], [-10, -6, -5, -4]], "vdn"),
+             "nsr_vdn": curves([[-5, -2, 0, 0], [-6, -3, -1, 0], [-4, -2, -1, 0]], "nsr_vdn")}  # fmt: skip
+    lines = benchmark.metrics_table(three, floor=-10.0, best=0.0, team_alone={"nsr_vdn": three["nsr_vdn"]}, reps=200)
+    assert lines[0].startswith("Transfer metrics (Taylor and Stone)")
+    (row,) = [line for line in lines if line.startswith("| nsr_vdn")]
+    cells = row.split(" | ")
+    assert cells[0] == "| nsr_vdn (team alone)" and cells[1] == "vdn"
+    assert cells[2].startswith("5.00 [")  # at 15% of 4,000 steps, the 1,000 point: -5 against -10 (3 seeds: the IQM is the mean)
+    # A variant folder without the plain learner is compared with the main suite's.
+    lines = benchmark.metrics_table({"nsr_vdn": three["nsr_vdn"]}, -10.0, 0.0, baselines={"vdn": three["vdn"]}, reps=200)
+    assert any(line.startswith("| nsr_vdn | vdn |") for line in lines)
+    two = {label: Curves(c.timesteps, c.returns[:2], c.results[:2]) for label, c in three.items()}
+    assert "fewer than 3 seeds" in "\n".join(benchmark.metrics_table(two, -10.0, 0.0))

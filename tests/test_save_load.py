@@ -27,7 +27,7 @@ from learners import (
     make_env,
     small_kwargs,
 )  # fmt: skip
-from sb3_nsr import QMIX, VDN
+from sb3_nsr import NSRVDN, QMIX, VDN
 from sb3_nsr.common.value_decomposition import ValueDecomposition
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, RoutedDictReplayBuffer
 
@@ -38,7 +38,7 @@ SAVED_ARGUMENTS: dict[type, dict[str, Any]] = {
         **(dict(pretrain_steps=150, alpha=0.3, pretrain_epsilon=0.25) if model_class in DVFT_LEARNERS else {}),
         **(dict(nsr_steps=150, nsr_tau=2.5, n_step=2, delta=0.6, nsr_target="literal", routing_rule="per_agent",
                 nsr_kwargs=dict(net_arch=[8], n_epochs=3), nsr_reset_options=dict(random_starts=True),
-                nsr_bootstrap="greedy") if model_class in NSR_LEARNERS else {}),
+                nsr_bootstrap="greedy", imitation_coef=0.5, expert_margin=0.6) if model_class in NSR_LEARNERS else {}),
     )  # fmt: skip
     for model_class in MODEL_LIST
 }
@@ -50,7 +50,7 @@ BUFFER_CASES = [
       for model_class in DVFT_LEARNERS),
     *(pytest.param(model_class, dict(nsr_bootstrap="greedy"), DictReplayBuffer, set(), id=f"{model_class.__name__}-greedy")
       for model_class in NSR_LEARNERS),
-    *(pytest.param(model_class, {}, RoutedDictReplayBuffer, {"next_routed", "next_expert_actions"}, id=model_class.__name__)
+    *(pytest.param(model_class, {}, RoutedDictReplayBuffer, {"routed", "next_routed", "next_expert_actions"}, id=model_class.__name__)
       for model_class in NSR_LEARNERS),
 ]  # fmt: skip
 
@@ -269,3 +269,13 @@ def test_dvft_pretraining_resumes_after_load(tmp_path: Path, model_class: type[V
     assert recorder.steps[:100] == [("pretrain", "experts", 0.75)] * 100
     assert {(phase, mode) for phase, mode, _ in recorder.steps[100:]} == {("learn", "team")}
     assert loaded.num_timesteps == 300 and loaded._n_updates > model._n_updates
+
+
+def test_a_routed_buffer_saved_before_the_routed_flags_loads(tmp_path: Path) -> None:
+    model = trained_model(NSRVDN)
+    del model.replay_buffer.routed  # as pickled before the buffer kept which agents were routed
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    other = NSRVDN("MlpPolicy", make_env(NSRVDN), **small_kwargs(NSRVDN))
+    other.load_replay_buffer(tmp_path / "buffer.pkl")
+    assert not other.replay_buffer.routed.any() and other.replay_buffer.routed.shape == other.replay_buffer.next_routed.shape
+    assert other.replay_buffer.sample(8).routed.sum() == 0

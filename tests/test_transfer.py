@@ -836,3 +836,65 @@ def test_nsr_tau_auto_is_chosen_after_the_nsr_phase_and_saved(tmp_path):
     assert (loaded.nsr_tau, loaded.auto_nsr_tau) == ("auto", tau)
     with pytest.raises(ValueError, match="auto"):
         NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="median")
+
+
+# ------------------------------------------------------------------------------------------- imitation on routed steps
+def test_large_margin_loss_by_hand():
+    from sb3_nsr.transfer.nsr_vft import large_margin_loss
+
+    values = th.tensor([[[1.0, 2.0, 0.5], [3.0, 1.0, 2.5]],
+                        [[0.0, 9.0, 0.0], [3.0, 1.0, 2.0]]])  # fmt: skip
+    actions = th.tensor([[0, 0], [0, 0]])
+    routed = th.tensor([[1.0, 1.0], [0.0, 1.0]])  # the first agent of the second transition acted on its own
+    # max_a(q + 0.8 [a != a_E]) - q(a_E): 2.8 - 1.0 = 1.8 and 3.3 - 3.0 = 0.3; the last pair leads by 1 >= 0.8: 0.
+    loss = large_margin_loss(values, actions, routed, margin=0.8)
+    assert loss.item() == pytest.approx((1.8 + 0.3 + 0.0) / 3)
+    assert large_margin_loss(values, actions, th.zeros(2, 2), margin=0.8).item() == 0.0  # nothing routed
+
+
+def test_the_buffer_keeps_which_agents_were_routed():
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
+                   imitation_coef=1.0, nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))  # fmt: skip
+    recorder = RecordExecuted()
+    model.learn(300, callback=recorder)
+    assert isinstance(model.replay_buffer, RoutedDictReplayBuffer)  # imitation needs the flags, even with greedy targets
+    np.testing.assert_array_equal(model.replay_buffer.routed[: model.replay_buffer.size(), 0], np.array(recorder.routed))
+
+
+def test_imitation_makes_the_team_choose_the_experts_actions_where_they_acted():
+    """Every step routed: the team's greedy actions become the experts' (GREEDY), which TD alone never teaches."""
+
+    def greedy_agreement(imitation_coef: float) -> float:
+        model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
+                       imitation_coef=imitation_coef, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
+                       **dict(SMALL, learning_starts=100, train_freq=1))  # fmt: skip
+        model.learn(1_100)
+        buffer = model.replay_buffer
+        observations = {key: th.as_tensor(value[: buffer.size(), 0]) for key, value in buffer.observations.items()}
+        with th.no_grad():
+            team_actions = model.q_net(observations["obs"]).argmax(dim=2).numpy()
+        return float((team_actions == GREEDY).mean())
+
+    assert greedy_agreement(1.0) > 0.95
+    assert greedy_agreement(0.0) < 0.8
+
+
+def test_without_imitation_the_loss_is_the_td_loss_alone():
+    from sb3_nsr.common.value_decomposition import LOSSES, ValueDecomposition
+
+    for bootstrap in ("greedy", "executed"):
+        model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_steps=100, seed=0, nsr_bootstrap=bootstrap,
+                       replay_buffer_class=RoutedDictReplayBuffer, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
+                       **dict(SMALL, learning_starts=100))  # fmt: skip
+        model.learn(300)
+        th.manual_seed(0)
+        batch = model.replay_buffer.sample(32)
+        with th.no_grad():
+            loss = model.compute_loss(batch)
+            if bootstrap == "greedy":
+                expected = ValueDecomposition.compute_loss(model, batch)
+            else:
+                target = model.td_target(batch.rewards, batch.next_observations, batch.dones, imposed=batch.next_routed,
+                                         imposed_actions=batch.next_expert_actions)  # fmt: skip
+                expected = LOSSES[model.loss](model.team_value(batch.observations, batch.actions), target)
+        assert loss.item() == expected.item()

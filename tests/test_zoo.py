@@ -438,6 +438,8 @@ BAD_RANGES = [
     ("nsr_qmix", "n_step:0", "n_step must be at least 1"),
     ("nsr_qmix", "delta:1.5", "delta must be in [0, 1]"),
     ("nsr_qmix", "nsr_steps:0", "nsr_steps must be at least 1"),
+    ("nsr_qmix", "imitation_coef:-1", "imitation_coef must be at least 0"),
+    ("nsr_vdn", "expert_margin:0", "expert_margin must be positive"),
     ("dvft_qmix", "pretrain_steps:-1", "pretrain_steps must be at least 0"),
     ("dvft_qmix", "pretrain_epsilon:1.5", "pretrain_epsilon must be in [0, 1]"),
     ("dvft_vdn", "alpha:2", "alpha must be in [0, 1]"),

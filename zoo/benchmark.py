@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from zoo import transfer_metrics
 from zoo.runs import shipped_run, team_returns
 
 FAMILIES = {"VDN": ("vdn", "dvft_vdn", "nsr_vdn"), "QMIX": ("qmix", "dvft_qmix", "nsr_qmix")}
@@ -372,6 +373,63 @@ def experiment_table(
     return lines
 
 
+#: Fewer seeds than this give no confidence intervals worth printing.
+MIN_SEEDS_FOR_INTERVALS = 3
+
+
+def metrics_table(
+    curves: dict[str, Curves],
+    floor: float,
+    best: float,
+    team_alone: dict[str, Curves] | None = None,
+    baselines: dict[str, Curves] | None = None,
+    reps: int = transfer_metrics.REPS,
+) -> list[str]:
+    """
+    Taylor and Stone's transfer metrics of every transfer learner in ``curves`` against its plain learner
+    (:mod:`zoo.transfer_metrics`: IQMs over seeds with 95% stratified-bootstrap intervals, through rliable).
+
+    :param best: the best final return: the 100% of the threshold and the 1 of the normalised area
+    :param team_alone: the NSR learners' teams without their router: their final return is that one
+    :param baselines: plain learners to compare with where ``curves`` has none (the main suite's, for a variant folder)
+    """
+    team_alone, baselines = team_alone or {}, {**(baselines or {}), **curves}
+    threshold = floor + 0.9 * (best - floor)
+    rows = []
+    for label, c in curves.items():
+        plain = baselines.get(BASELINE[c.results[0]["algo"]])
+        if plain is None or plain is c or not np.array_equal(plain.timesteps, c.timesteps):
+            continue
+        if min(len(c.results), len(plain.results)) < MIN_SEEDS_FOR_INTERVALS:
+            rows.append(f"| {label} | {plain.results[0]['algo']} | fewer than {MIN_SEEDS_FOR_INTERVALS} seeds |||||||")
+            continue
+        alone = team_alone.get(label)
+        jump = int(np.searchsorted(c.timesteps, JUMP_START * c.timesteps[-1]))
+        m = transfer_metrics.transfer_metrics(c.timesteps, plain.returns, c.returns, floor, best, threshold, jump,
+                                              None if alone is None else alone.returns, FINAL_EVALUATIONS, reps)  # fmt: skip
+        mine, theirs = m["steps to threshold"], m["plain steps to threshold"]
+        bound = {(True, False): ">= ", (False, True): "<= ", (True, True): "~ "}.get((theirs.censored, mine.censored), "")
+        cells = [m["jump start"], m["final return"], m["plain final return"], m["final return difference"],
+                 f"{'>= ' * mine.censored}{mine}", f"{'>= ' * theirs.censored}{theirs}", f"{bound}{m['time ratio']}",
+                 m["area ratio"]]  # fmt: skip
+        name = f"{label} (team alone)" if alone is not None else label
+        rows.append(f"| {name} | {plain.results[0]['algo']} | " + " | ".join(map(str, cells)) + " |")
+    if not rows:
+        return []
+    return [
+        f"Transfer metrics (Taylor and Stone): the interquartile mean over seeds, [95% stratified-bootstrap interval] "
+        f"(rliable, {reps:,} resamples). Jump start: the return at {JUMP_START:.0%} of the budget minus the plain "
+        "learner's. The final return of an NSR learner marked team alone is its team's, router off. Steps to 90%: a "
+        "seed that never got there counts as the budget (>=), so where the plain learner has such seeds the time "
+        "ratio is a lower bound (>=), where the transfer learner has them an upper bound (<=). Area ratio: the areas under the normalised curves (0 a random team, 1 the best final "
+        "return), transfer over plain.", "",
+        "| run | against | jump start | final return | plain final return | difference | steps to 90% "
+        "| plain steps to 90% | time ratio | area ratio |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        *rows,
+    ]  # fmt: skip
+
+
 def plot_experiment(
     experiment: Experiment,
     curves: dict[str, Curves],
@@ -485,6 +543,9 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
         reference = experiment_curves(threshold_from, experiment) if threshold_from else {}
         best = (max(float(c.final.mean()) for c in reference.values()), f" of `{threshold_from}`") if reference else None
         lines += experiment_table(experiment, curves, floor, experts, best, team_alone)
+        table_best = best[0] if best else max(float(c.final.mean()) for c in curves.values())
+        metrics = metrics_table(curves, floor, table_best, team_alone, reference)
+        lines += ["", *metrics] if metrics else []
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
     lines += ["", "## Time", ""] + time_table(out, experiments)

@@ -11,7 +11,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
-from wrappers.info_keys import EXPERT_Q_EXECUTED, NEXT_EXPERT_ACTION, NEXT_ROUTED
+from wrappers.info_keys import EXPERT_Q_EXECUTED, NEXT_EXPERT_ACTION, NEXT_ROUTED, ROUTED
 
 
 class ExpertQReplayBufferSamples(NamedTuple):
@@ -78,32 +78,41 @@ class RoutedReplayBufferSamples(NamedTuple):
     next_observations: dict[str, th.Tensor]
     dones: th.Tensor
     rewards: th.Tensor
+    routed: th.Tensor  # (batch, n_agents), 1.0 where the agent's expert chose the stored action
     next_routed: th.Tensor  # (batch, n_agents), 1.0 where the router will hand the agent to its expert
     next_expert_actions: th.Tensor  # (batch, n_agents), the experts' greedy actions at the next state
 
 
 class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
     """
-    SB3's ``DictReplayBuffer`` plus, per transition, the router's decision at the next state
-    (``info["next_routed"]``, ``info["next_expert_action"]``; not routed when the info has none).
+    SB3's ``DictReplayBuffer`` plus, per transition, the router's decisions: at the state the action was taken
+    in (``info["routed"]``) and at the next state (``info["next_routed"]``, ``info["next_expert_action"]``); not
+    routed when the info has none.
     """
 
     def __init__(self, buffer_size: int, observation_space, action_space, *args: Any, **kwargs: Any) -> None:
         super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
+        self.routed = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=bool)
         self.next_routed = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=bool)
         self.next_expert_actions = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=np.int64)
 
     def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
         for env_index, info in enumerate(infos):
+            self.routed[self.pos, env_index] = info.get(ROUTED, False)
             self.next_routed[self.pos, env_index] = info.get(NEXT_ROUTED, False)
             self.next_expert_actions[self.pos, env_index] = info.get(NEXT_EXPERT_ACTION, 0)
         super().add(obs, next_obs, action, reward, done, infos)
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if "routed" not in state:  # a buffer saved before the routed flags were kept: none of its steps counts as routed
+            self.routed = np.zeros_like(self.next_routed)
+
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> RoutedReplayBufferSamples:  # type: ignore[override]
         batch_indices, env_indices = self.draw_indices(batch_size)
         samples: DictReplayBufferSamples = self.samples_at(batch_indices, env_indices, env)
-        routed = self.to_torch(self.next_routed[batch_indices, env_indices].astype(np.float32))
+        routed = self.to_torch(self.routed[batch_indices, env_indices].astype(np.float32))
+        next_routed = self.to_torch(self.next_routed[batch_indices, env_indices].astype(np.float32))
         actions = self.to_torch(self.next_expert_actions[batch_indices, env_indices])
-        return RoutedReplayBufferSamples(
-            samples.observations, samples.actions, samples.next_observations, samples.dones, samples.rewards, routed, actions
-        )
+        return RoutedReplayBufferSamples(samples.observations, samples.actions, samples.next_observations, samples.dones,
+                                         samples.rewards, routed, next_routed, actions)  # fmt: skip

@@ -31,6 +31,24 @@ BOOTSTRAPS = ("greedy", "executed")
 AUTO = "auto"
 
 
+def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float) -> th.Tensor:
+    """
+    DQfD's supervised large-margin loss (Hester et al., AAAI 2018, eq. 2) on each agent's own values, over the
+    routed (agent, transition) pairs only: ``max_a [q_i(o_i, a) + margin * (a != a_E)] - q_i(o_i, a_E)``, where
+    ``a_E`` is the expert's action, the one stored. It is 0 once the expert's action leads every other by at least
+    ``margin``, so that the team's greedy action is the expert's where the experts acted.
+
+    :param agent_values: ``q_i(o_i, .)``, (batch, n_agents, n_actions)
+    :param actions: the executed actions, (batch, n_agents)
+    :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
+    :return: the mean over the routed pairs (0 where there are none)
+    """
+    expert = actions.long().unsqueeze(2)
+    margins = th.full_like(agent_values, margin).scatter(2, expert, 0.0)
+    gaps = (agent_values + margins).max(dim=2).values - agent_values.gather(2, expert).squeeze(2)
+    return (gaps * routed).sum() / routed.sum().clamp(min=1.0)
+
+
 class NSRValueTransfer(RoutedTeam):
     """
     NSR-VFT: learn where the team task differs from the agents' source tasks, and let the experts act
@@ -75,6 +93,11 @@ class NSRValueTransfer(RoutedTeam):
         everywhere). On the grid worlds, a map of a user's included, the greedy target learns a loop between
         routed and learned cells; on predator-prey and Pac-Man ``"executed"`` measured no better
         (``BENCHMARKS.md``)
+    :param imitation_coef: weight of DQfD's large-margin loss (:func:`large_margin_loss`) on the routed steps, an
+        extension: the team learns to choose its experts' actions where they acted, so that when tau hands a state
+        to the team (a decaying ``nsr_tau`` schedule) its greedy action there is the expert's; 0 is the paper's
+        NSR-VFT. Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
+    :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
@@ -111,6 +134,8 @@ class NSRValueTransfer(RoutedTeam):
         nsr_kwargs: dict[str, Any] | None = None,
         nsr_reset_options: dict[str, Any] | None = None,
         nsr_bootstrap: str = "executed",
+        imitation_coef: float = 0.0,
+        expert_margin: float = 0.8,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -128,10 +153,14 @@ class NSRValueTransfer(RoutedTeam):
         check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps)
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
-        if nsr_bootstrap == "executed":
+        check_ranges(imitation_coef=imitation_coef, expert_margin=expert_margin)
+        if nsr_bootstrap == "executed" or imitation_coef > 0:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
             if not issubclass(replay_buffer_class, RoutedDictReplayBuffer):
-                raise ValueError(f"nsr_bootstrap='executed' needs a RoutedDictReplayBuffer, got {replay_buffer_class.__name__}")
+                needs = "nsr_bootstrap='executed'" if nsr_bootstrap == "executed" else "imitation_coef > 0"
+                raise ValueError(f"{needs} needs a RoutedDictReplayBuffer, got {replay_buffer_class.__name__}")
+        self.imitation_coef = imitation_coef
+        self.expert_margin = expert_margin
         self.nsr_bootstrap = nsr_bootstrap
         self.nsr_tau = nsr_tau
         self.n_step = n_step
@@ -191,6 +220,7 @@ class NSRValueTransfer(RoutedTeam):
         self._nsr_fit_kwargs = {key: self.nsr_kwargs[key] for key in fit_keys if key in self.nsr_kwargs}
         self._routed: list[np.ndarray] = []
         self._distances: list[np.ndarray] = []
+        self._margin_losses: list[float] = []
         self._routers_tau: float | None = None  # the tau the training env's routers hold
 
     @property
@@ -271,11 +301,20 @@ class NSRValueTransfer(RoutedTeam):
         return two_class_threshold(distances)
 
     def compute_loss(self, replay_data: Any) -> th.Tensor:
+        observations = replay_data.observations
+        agent_values = self.q_net(observations["obs"])  # (batch, n_agents, n_actions)
+        chosen = agent_values.gather(2, replay_data.actions.long().unsqueeze(2)).squeeze(2)
         if self.nsr_bootstrap == "greedy":
-            return super().compute_loss(replay_data)
-        target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones,
-                                imposed=replay_data.next_routed, imposed_actions=replay_data.next_expert_actions)  # fmt: skip
-        return LOSSES[self.loss](self.team_value(replay_data.observations, replay_data.actions), target)
+            target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones)
+        else:
+            target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones,
+                                    imposed=replay_data.next_routed, imposed_actions=replay_data.next_expert_actions)  # fmt: skip
+        loss = LOSSES[self.loss](self.q_net.mix(chosen, observations["state"]), target)
+        if self.imitation_coef > 0:
+            margin = large_margin_loss(agent_values, replay_data.actions, replay_data.routed, self.expert_margin)
+            self._margin_losses.append(margin.item())
+            loss = loss + self.imitation_coef * margin
+        return loss
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         # The NSR phase stores nothing: learning starts once the buffer holds learning_starts transitions.
@@ -314,12 +353,14 @@ class NSRValueTransfer(RoutedTeam):
             for q in (10, 50, 90):
                 self.logger.record(f"nsr/distance_p{q}", float(np.percentile(distances, q)))
             self.logger.record("nsr/distance_mean", float(distances.mean()))
-        self._routed, self._distances = [], []
+        if self._margin_losses:
+            self.logger.record("train/imitation_loss", float(np.mean(self._margin_losses)))
+        self._routed, self._distances, self._margin_losses = [], [], []
         super().dump_logs()
 
     # ------------------------------------------------------------------------------------------- saving
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_routers_tau"]
+        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_margin_losses", "_routers_tau"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
