@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -210,3 +211,13 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
     assert any(line.startswith("| nsr_vdn | vdn |") for line in lines)
     two = {label: Curves(c.timesteps, c.returns[:2], c.results[:2]) for label, c in three.items()}
     assert "fewer than 3 seeds" in "\n".join(benchmark.metrics_table(two, -10.0, 0.0))
+
+
+def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
+    jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
+    overrides = {(job.experiment, job.label): job.overrides for job in jobs}
+    assert len(jobs) == 8 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert overrides["predator_prey", "nsr_qmix_lin7"] == {"nsr_tau": "lin_7.0", "n_timesteps": 100_000}
+    assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {"nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}
+    assert overrides["pacman", "nsr_qmix_fraction_imitation"]["nsr_routed_fraction"] == "lin_0.9"
+    assert all(Path(job.run_dir).parent.name == job.label for job in jobs)

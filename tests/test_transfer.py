@@ -838,6 +838,39 @@ def test_nsr_tau_auto_is_chosen_after_the_nsr_phase_and_saved(tmp_path):
         NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="median")
 
 
+def test_routed_fraction_threshold_and_routing_statistic_by_hand():
+    from sb3_nsr.transfer.nsr_vft import routed_fraction_threshold, routing_statistic
+
+    d = np.array([[0.5, 2.0], [1.0, np.nan], [3.0, 0.2], [np.nan, np.nan]])  # NaN: an agent that had finished
+    np.testing.assert_array_equal(routing_statistic(d, "joint"), [2.0, 1.0, 3.0])  # each state's largest D
+    np.testing.assert_array_equal(routing_statistic(d, "per_agent"), [0.5, 2.0, 1.0, 3.0, 0.2])
+    sorted_d = np.arange(1.0, 11.0)  # D = 1, 2, ..., 10
+    assert routed_fraction_threshold(sorted_d, 0.3) == 3.0  # 3 of the 10 states have D <= 3
+    assert routed_fraction_threshold(sorted_d, 0.25) == 3.0  # at least a quarter: 3 states
+    assert routed_fraction_threshold(sorted_d, 1.0) == 10.0 and routed_fraction_threshold(sorted_d, 0.0) == 0.0
+
+
+def test_nsr_routed_fraction_sets_tau_from_the_nsr_phase_and_follows_its_schedule(tmp_path):
+    schedule = LinearSchedule(0.9, 0.0, 1.0)
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="auto", nsr_routed_fraction=schedule, nsr_steps=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
+    model.learn(300)
+    distances = model.nsr_phase_distances
+    assert distances is not None and len(distances) > 50 and (np.diff(distances) >= 0).all()
+    # At the end of training the schedule reaches 0: nothing is routed; the routers got it.
+    assert model._current_progress_remaining == 0.0 and model.current_nsr_tau == 0.0
+    assert model.env.get_attr("tau") == [0.0]
+    # Half-way: the D under which 45% of the NSR phase's states lie.
+    model._current_progress_remaining = 0.5
+    assert model.current_nsr_tau == distances[int(np.ceil(0.45 * len(distances))) - 1]
+    assert model.auto_nsr_tau > model.current_nsr_tau  # chosen at the end of the NSR phase, at a larger fraction
+    model.save(tmp_path / "model.zip")
+    loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env())
+    np.testing.assert_array_equal(loaded.nsr_phase_distances, distances)
+    with pytest.raises(ValueError, match="needs nsr_tau='auto'"):
+        NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_routed_fraction=0.5)
+
+
 # ------------------------------------------------------------------------------------------- imitation on routed steps
 def test_large_margin_loss_by_hand():
     from sb3_nsr.transfer.nsr_vft import large_margin_loss

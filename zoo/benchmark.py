@@ -27,6 +27,10 @@ records its wall time in ``DIR/invocations/`` as it goes. The report holds:
 NSR learners only); give such a variant its own ``--out``, and ``--threshold-from`` the main suite's folder:
 its best final returns then set the variant's thresholds, so that the steps to 90% compare across the folders.
 
+``--suite handover`` holds issue 18's ways for the router to hand control to the team (:func:`handover_variants`),
+on predator-prey and Pac-Man, read against the paper suite: ``--threshold-from benchmarks/paper_full`` makes that
+folder's six learners the baselines of its tables, metrics and figures.
+
 ``--budget small`` runs the same pipeline with tiny budgets, to check it end to end; its numbers mean nothing.
 """
 
@@ -88,6 +92,23 @@ def tau_label(algo: str, tau: float) -> str:
     return f"{algo}_tau{tau:g}"
 
 
+def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]:
+    """
+    Issue 18's ways for the router to hand control to the team, for NSR-VDN and NSR-QMIX: tau decaying from
+    ``start_tau`` (where the shipped router hands nearly every step to the experts) to 0, without and with DQfD's
+    imitation on the routed steps (``imitation_coef``); and tau from the NSR phase's own D, by the two-class
+    split (``auto``) or by a routed fraction decaying from 90% of the phase's states to none, with imitation.
+    """
+    variants = {}
+    for algo in ("nsr_vdn", "nsr_qmix"):
+        decaying = {"nsr_tau": f"lin_{start_tau}"}
+        variants[f"{algo}_lin{start_tau:g}"] = (algo, decaying)
+        variants[f"{algo}_lin{start_tau:g}_imitation"] = (algo, {**decaying, "imitation_coef": 1.0})
+        variants[f"{algo}_auto"] = (algo, {"nsr_tau": "auto"})
+        variants[f"{algo}_fraction_imitation"] = (algo, {"nsr_tau": "auto", "nsr_routed_fraction": "lin_0.9", "imitation_coef": 1.0})
+    return variants
+
+
 SUITES: dict[str, tuple[Experiment, ...]] = {
     "paper": (
         Experiment("grid_map1", "Figure 7(a-b)", "GridWorldMap1-v0", 100_000, 1),
@@ -96,6 +117,11 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
                    {tau_label(a, t): (a, {"nsr_tau": t}) for a in ("nsr_vdn", "nsr_qmix") for t in PAPER_TAUS}),
         Experiment("pacman", "Figure 8", "PacMan-v0", 100_000, 10),
         Experiment("grid_map2", "Figure 7(c-d)", "GridWorldMap2-v0", 200_000, 1),
+    ),
+    # Read against the paper suite's folder (--threshold-from): its learners are the baselines.
+    "handover": (
+        Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10, handover_variants(7.0)),
+        Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10, handover_variants(1.0)),
     ),
 }  # fmt: skip
 #: ``--budget small``: every run this long, with phases and learning starts to match.
@@ -449,11 +475,8 @@ def plot_experiment(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if experiment.name == "tau":
-        panels = {name: [lab for lab in curves if lab == family[0] or lab.startswith(family[2])]
-                  for name, family in FAMILIES.items()}  # fmt: skip
-    else:
-        panels = {name: [lab for lab in family if lab in curves] for name, family in FAMILIES.items()}
+    # Each curve in its algorithm's family's panel: the six learners, the tau sweep's and any other variant.
+    panels = {name: [lab for lab, c in curves.items() if c.results[0]["algo"] in family] for name, family in FAMILIES.items()}
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
     for ax, (name, labels) in zip(axes, panels.items()):
         for label in labels:
@@ -538,9 +561,12 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
         floor, experts = (float(team_returns(experiment.env_id, team).mean()) for team in ("random", "experts"))
         linear_range = max(abs(floor), *(abs(float(c.final.mean())) for c in curves.values() if c.final.mean() > floor), 1.0)
         team_alone = experiment_curves(out, experiment, team_alone=True)
-        figure = plot_experiment(experiment, curves, out / "figures" / f"{experiment.name}.png", linear_range, experts, team_alone)
+        # The main folder's six learners of this experiment: the baselines of a variant folder's metrics and figure.
+        main = {label: c for label in ALL_ALGOS if threshold_from and (c := load_curves(threshold_from, experiment.name, label))}
+        reference = {**main, **experiment_curves(threshold_from, experiment)} if threshold_from else {}
+        shown = {**{label: c for label, c in main.items() if label not in curves}, **curves}
+        figure = plot_experiment(experiment, shown, out / "figures" / f"{experiment.name}.png", linear_range, experts, team_alone)
         lines += [f"## {experiment.figure}: `{experiment.env_id}` ({experiment.name})", ""]
-        reference = experiment_curves(threshold_from, experiment) if threshold_from else {}
         best = (max(float(c.final.mean()) for c in reference.values()), f" of `{threshold_from}`") if reference else None
         lines += experiment_table(experiment, curves, floor, experts, best, team_alone)
         table_best = best[0] if best else max(float(c.final.mean()) for c in curves.values())

@@ -31,6 +31,23 @@ BOOTSTRAPS = ("greedy", "executed")
 AUTO = "auto"
 
 
+def routing_statistic(distances: np.ndarray, rule: str) -> np.ndarray:
+    """What the router compares with tau, from D (n, n_agents) with NaN for finished agents: each state's
+    largest D (``"joint"``) or every agent's (``"per_agent"``); NaN left out."""
+    if rule == "joint":
+        rows = ~np.isnan(distances).all(axis=1)
+        values = np.nanmax(distances[rows], axis=1)
+    else:
+        values = distances.ravel()
+    return values[~np.isnan(values)]
+
+
+def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> float:
+    """The smallest tau under which ``fraction`` of ``sorted_distances`` lie (0 for none: D is positive)."""
+    count = math.ceil(fraction * len(sorted_distances))
+    return float(sorted_distances[count - 1]) if count > 0 else 0.0
+
+
 def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float) -> th.Tensor:
     """
     DQfD's supervised large-margin loss (Hester et al., AAAI 2018, eq. 2) on each agent's own values, over the
@@ -98,6 +115,10 @@ class NSRValueTransfer(RoutedTeam):
         to the team (a decaying ``nsr_tau`` schedule) its greedy action there is the expert's; 0 is the paper's
         NSR-VFT. Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
+    :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau is set so that this fraction of the NSR phase's
+        states would be routed (a quantile of the routing rule's D there) instead of by the two-class split: a
+        number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
+        task
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
@@ -136,6 +157,7 @@ class NSRValueTransfer(RoutedTeam):
         nsr_bootstrap: str = "executed",
         imitation_coef: float = 0.0,
         expert_margin: float = 0.8,
+        nsr_routed_fraction: float | Schedule | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -154,6 +176,10 @@ class NSRValueTransfer(RoutedTeam):
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
         check_ranges(imitation_coef=imitation_coef, expert_margin=expert_margin)
+        if nsr_routed_fraction is not None:
+            if nsr_tau != AUTO:
+                raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r}")
+            check_ranges(nsr_routed_fraction=nsr_routed_fraction)
         if nsr_bootstrap == "executed" or imitation_coef > 0:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
             if not issubclass(replay_buffer_class, RoutedDictReplayBuffer):
@@ -161,6 +187,9 @@ class NSRValueTransfer(RoutedTeam):
                 raise ValueError(f"{needs} needs a RoutedDictReplayBuffer, got {replay_buffer_class.__name__}")
         self.imitation_coef = imitation_coef
         self.expert_margin = expert_margin
+        self.nsr_routed_fraction = nsr_routed_fraction
+        #: with nsr_routed_fraction: the routing rule's D on the NSR phase's states, sorted (saved with the model)
+        self.nsr_phase_distances: np.ndarray | None = None
         self.nsr_bootstrap = nsr_bootstrap
         self.nsr_tau = nsr_tau
         self.n_step = n_step
@@ -225,12 +254,16 @@ class NSRValueTransfer(RoutedTeam):
 
     @property
     def current_nsr_tau(self) -> float:
-        """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is (with
-        ``"auto"``: the one chosen, NaN before the NSR phase has ended)."""
-        tau = self.nsr_tau
+        """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is; with
+        ``"auto"``, the one chosen (NaN before the NSR phase has ended), or with ``nsr_routed_fraction`` the D
+        under which that fraction (its schedule's value now) of the NSR phase's states lie."""
+        tau, progress = self.nsr_tau, self._current_progress_remaining
+        if tau == AUTO and self.nsr_routed_fraction is not None and self.nsr_phase_distances is not None:
+            fraction = self.nsr_routed_fraction
+            return routed_fraction_threshold(self.nsr_phase_distances, fraction(progress) if callable(fraction) else fraction)
         if tau == AUTO:
             return math.nan if self.auto_nsr_tau is None else self.auto_nsr_tau
-        return float(tau(self._current_progress_remaining) if callable(tau) else tau)
+        return float(tau(progress) if callable(tau) else tau)
 
     def _on_step(self) -> None:
         super()._on_step()
@@ -286,19 +319,22 @@ class NSRValueTransfer(RoutedTeam):
         self.logger.record("nsr/fit_loss", losses[-1])
         self.logger.record("nsr/fit_samples", len(views))
         if self.nsr_tau == AUTO:
-            self.auto_nsr_tau = self._auto_tau(views, targets)
+            distances = self._phase_distances(views, targets)
+            if self.nsr_routed_fraction is None:
+                self.auto_nsr_tau = two_class_threshold(distances[distances > 0].ravel())  # D of exactly 0 has no log
+            else:
+                self.nsr_phase_distances = np.sort(routing_statistic(distances, self.routing_rule))
+                self.auto_nsr_tau = self.current_nsr_tau
             self.logger.record("nsr/auto_tau", self.auto_nsr_tau)
         self.nsr_fitted = True
         self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
 
-    def _auto_tau(self, views: np.ndarray, targets: np.ndarray) -> float:
-        """``nsr_tau="auto"``: D of the fitted NSR networks on the NSR phase's states, split in two classes."""
+    def _phase_distances(self, views: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """D of the fitted NSR networks on the NSR phase's states, (n, n_agents); NaN where an agent had finished
+        (its view belongs to no episode of its own)."""
         networks = self.nsr_model.numpy_networks()
         nsr_values = np.stack([net(views[:, i])[:, 0] for i, net in enumerate(networks)], axis=1)
-        distances = np.abs(nsr_values - self._nsr_collector.expert_values())
-        # States where an agent had finished belong to no episode of its own (NaN targets); D of exactly 0 has no log.
-        distances = distances[~np.isnan(targets) & (distances > 0)]
-        return two_class_threshold(distances)
+        return np.where(np.isnan(targets), np.nan, np.abs(nsr_values - self._nsr_collector.expert_values()))
 
     def compute_loss(self, replay_data: Any) -> th.Tensor:
         observations = replay_data.observations
