@@ -93,16 +93,24 @@ def test_a_killed_workers_trial_is_failed_and_retried(storage_kind, request, tmp
     after = {t.number: t for t in _trials(reader)}
     assert after[killed.number].state == TrialState.FAIL  # marked failed by the next worker to start a trial
     (retry,) = [t for t in after.values() if t.system_attrs.get("failed_trial") == killed.number]
-    assert retry.state == TrialState.COMPLETE and retry.params == killed.params  # run again, with the same parameters
+    # Run again with the killed trial's parameters (a kill while the sampler was still choosing leaves the rest
+    # to be chosen again).
+    assert retry.state == TrialState.COMPLETE and killed.params.items() <= retry.params.items()
     assert {n: (after[n].state, after[n].value, after[n].params) for n in finished} == finished  # nothing finished is lost
     assert len(after) == len(before) + 1
 
 
-@pytest.mark.timeout(600)
-def test_the_small_suite_on_a_local_ray_instance(tmp_path, capsys):
+def suite(*args: str) -> subprocess.CompletedProcess:
+    """``python -m zoo.benchmark``, as a user runs it: each Ray invocation starts and ends its own Ray instance."""
+    return subprocess.run([sys.executable, "-m", "zoo.benchmark", *args], cwd=ROOT, capture_output=True, text=True, timeout=500)
+
+
+@pytest.mark.timeout(900)
+def test_the_small_suite_on_a_local_ray_instance(tmp_path):
     """Ray's run folders hold what the local launcher's hold, file for file and value for value."""
     argv = ["--only", "grid_map1", "--algos", "vdn", "nsr_vdn", "--budget", "small", "--seeds", "2", "--workers", "2"]
-    assert benchmark.main([*argv, "--launcher", "ray", "--out", str(tmp_path / "ray")]) == 0
+    on_ray = suite(*argv, "--launcher", "ray", "--out", str(tmp_path / "ray"))
+    assert on_ray.returncode == 0, on_ray.stderr
     assert benchmark.main([*argv, "--out", str(tmp_path / "local")]) == 0
     runs = {folder: sorted(p.relative_to(tmp_path / folder) for p in (tmp_path / folder / "runs").rglob("*") if p.is_file())
             for folder in ("ray", "local")}  # fmt: skip
@@ -122,7 +130,7 @@ def test_the_small_suite_on_a_local_ray_instance(tmp_path, capsys):
 
     # A rerun resumes the same way as the local launcher's: only the unfinished run goes to Ray again.
     (tmp_path / "ray" / "runs" / "grid_map1" / "vdn" / "seed_1" / "result.json").unlink()
-    capsys.readouterr()
-    assert benchmark.main([*argv, "--launcher", "ray", "--out", str(tmp_path / "ray")]) == 0
-    assert "4 runs, 3 already finished, 1 to go" in capsys.readouterr().out
+    rerun = suite(*argv, "--launcher", "ray", "--out", str(tmp_path / "ray"))
+    assert rerun.returncode == 0, rerun.stderr
+    assert "4 runs, 3 already finished, 1 to go" in rerun.stdout
     assert (tmp_path / "ray" / "runs" / "grid_map1" / "vdn" / "seed_1" / "result.json").is_file()

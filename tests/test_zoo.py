@@ -416,8 +416,8 @@ def test_bad_input(trained, bad_files, args, message):
     assert snapshot(log) == before  # no new folder, nothing overwritten
 
 
-#: Every range of sb3_nsr.common.ranges.RANGES, one bad value each: (algo, -params items, the error's words); the
-#: last item is the bad one.
+#: Every range of sb3_nsr.common.ranges.RANGES, one bad value each: (algo, the -params item, or items with the bad
+#: one last, the error's words).
 BAD_RANGES = [
     ("qmix", "learning_rate:0", "learning_rate must be positive"),
     ("qmix", "learning_rate:lin_-0.001", "learning_rate must be positive, got -0.001 (its schedule at the start"),
@@ -442,7 +442,7 @@ BAD_RANGES = [
     ("nsr_qmix", "nsr_steps:0", "nsr_steps must be at least 1"),
     ("nsr_qmix", "imitation_coef:-1", "imitation_coef must be at least 0"),
     ("nsr_vdn", "expert_margin:0", "expert_margin must be positive"),
-    ("nsr_vdn", "nsr_tau:auto nsr_routed_fraction:1.5", "nsr_routed_fraction must be in [0, 1]"),
+    ("nsr_vdn", ["nsr_tau:auto", "nsr_routed_fraction:1.5"], "nsr_routed_fraction must be in [0, 1]"),
     ("dvft_qmix", "pretrain_steps:-1", "pretrain_steps must be at least 0"),
     ("dvft_qmix", "pretrain_epsilon:1.5", "pretrain_epsilon must be in [0, 1]"),
     ("dvft_vdn", "alpha:2", "alpha must be in [0, 1]"),
@@ -461,7 +461,7 @@ BAD_STORAGE_AND_FLAGS = [
 def test_every_range_has_a_bad_input_case():
     from sb3_nsr.common.ranges import RANGES
 
-    assert {items.split()[-1].split(":")[0] for _, items, _ in BAD_RANGES} == set(RANGES)
+    assert {([items] if isinstance(items, str) else items)[-1].split(":")[0] for _, items, _ in BAD_RANGES} == set(RANGES)
 
 
 def _refused_in_one_line(argv, log, capsys) -> str:
@@ -477,9 +477,10 @@ def _refused_in_one_line(argv, log, capsys) -> str:
     return err
 
 
-@pytest.mark.parametrize("algo, item, message", BAD_RANGES, ids=[item for _, item, _ in BAD_RANGES])
-def test_a_value_out_of_its_range_is_refused(tmp_path, capsys, algo, item, message):
-    err = _refused_in_one_line(["--algo", algo, "--env", "GridWorldMap1-v0", "-params", *item.split()], tmp_path, capsys)
+@pytest.mark.parametrize("algo, items, message", BAD_RANGES, ids=[str(items) for _, items, _ in BAD_RANGES])
+def test_a_value_out_of_its_range_is_refused(tmp_path, capsys, algo, items, message):
+    items = [items] if isinstance(items, str) else items
+    err = _refused_in_one_line(["--algo", algo, "--env", "GridWorldMap1-v0", "-params", *items], tmp_path, capsys)
     assert message in err
 
 

@@ -128,11 +128,26 @@ def open_storage(storage: str | None, default_journal: Path, heartbeat_interval:
             beats = {"heartbeat_interval": heartbeat_interval, "grace_period": grace_period,
                      "heartbeat_stale_trial_callback": RetryHeartbeatStaleTrialCallback(max_retry=max_retry)}  # fmt: skip
         if storage is not None and "://" in storage:
-            return RDBStorage(storage, **beats), describe_url(storage)
+            return database(storage, beats), describe_url(storage)
         path = Path(storage) if storage is not None else default_journal
         path.parent.mkdir(parents=True, exist_ok=True)
         journal = HeartbeatJournalStorage(str(path), **beats) if beats else JournalStorage(JournalFileBackend(str(path)))
     return journal, f"journal file {path}"
+
+
+def database(url: str, beats: dict, attempts: int = 5) -> RDBStorage:
+    """Optuna's database storage. Workers started together on an empty database all create its tables; the
+    ones that lose that race (a duplicate type or table) try again, and find the tables made."""
+    from sqlalchemy.exc import IntegrityError, ProgrammingError
+
+    for attempt in range(attempts):
+        try:
+            return RDBStorage(url, **beats)
+        except (IntegrityError, ProgrammingError):
+            if attempt == attempts - 1:
+                raise
+            time.sleep(0.5 * (attempt + 1))
+    raise AssertionError("unreachable")
 
 
 def describe_url(url: str) -> str:
