@@ -477,7 +477,8 @@ def plot_experiment(
 
     # Each curve in its algorithm's family's panel: the six learners, the tau sweep's and any other variant.
     panels = {name: [lab for lab, c in curves.items() if c.results[0]["algo"] in family] for name, family in FAMILIES.items()}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+    crowded = max(len(labels) for labels in panels.values()) > 4  # a variant suite: the legends go below the panels
+    fig, axes = plt.subplots(1, 2, figsize=(11, 6.0 if crowded else 3.8), sharey=True)
     for ax, (name, labels) in zip(axes, panels.items()):
         for label in labels:
             c = curves[label]
@@ -497,7 +498,10 @@ def plot_experiment(
             ax.set_yscale("symlog", linthresh=1.25 * linear_range, linscale=3)
         ax.set_title(f"{experiment.env_id}: {name} family")
         ax.set_xlabel("env steps (transfer phases included)")
-        ax.legend(fontsize=7)
+        if crowded:
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
+        else:
+            ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("greedy team return per episode")
     fig.suptitle(f"{experiment.figure} on our tasks: mean and one std over seeds", fontsize=10)
