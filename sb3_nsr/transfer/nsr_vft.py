@@ -172,10 +172,10 @@ class NSRValueTransfer(RoutedTeam):
             raise ValueError(f"routing_rule must be one of {RULES}, got {routing_rule!r}")
         if isinstance(nsr_tau, str) and nsr_tau != AUTO:
             raise ValueError(f"nsr_tau must be a number, a schedule or {AUTO!r}, got {nsr_tau!r}")
-        check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps)
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
-        check_ranges(imitation_coef=imitation_coef, expert_margin=expert_margin)
+        check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps, imitation_coef=imitation_coef,
+                     expert_margin=expert_margin)  # fmt: skip
         if nsr_routed_fraction is not None:
             if nsr_tau != AUTO:
                 raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r}")
