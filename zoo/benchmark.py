@@ -323,6 +323,11 @@ def load_curves(out: Path, experiment: str, label: str, team_alone: bool = False
     return Curves(data[0]["timesteps"][:length], returns, results)
 
 
+def jump_index(curves: Curves) -> int:
+    """The evaluation at which the jump start is read: the first at or after ``JUMP_START`` of the budget."""
+    return int(np.searchsorted(curves.timesteps, JUMP_START * curves.timesteps[-1]))
+
+
 def steps_to_threshold(curves: Curves, threshold: float) -> list[int | None]:
     """Per seed: the first evaluation step at which the return reaches ``threshold`` (None: never)."""
     return [int(curves.timesteps[hits[0]]) if (hits := np.flatnonzero(seed >= threshold)).size else None
@@ -391,7 +396,7 @@ def experiment_table(
         if baseline != label and baseline in steps:
             ratio = format_ratio(mean_steps(steps[baseline], budget[baseline]), mean_steps(steps[label], budget[label]))
         speed = np.median([r["steps_per_second"] for r in c.results])
-        early = c.mean[np.searchsorted(c.timesteps, JUMP_START * c.timesteps[-1])]
+        early = c.mean[jump_index(c)]
         alone = team_alone.get(label)
         alone_final = f"{alone.final.mean():.2f} +- {alone.final.std():.2f}" if alone is not None else ""
         lines.append(f"| {label} | {len(c.results)} | {early:.2f} | {c.final.mean():.2f} +- {c.final.std():.2f} | "
@@ -430,8 +435,7 @@ def metrics_table(
             rows.append(f"| {label} | {plain.results[0]['algo']} | fewer than {MIN_SEEDS_FOR_INTERVALS} seeds |||||||")
             continue
         alone = team_alone.get(label)
-        jump = int(np.searchsorted(c.timesteps, JUMP_START * c.timesteps[-1]))
-        m = transfer_metrics.transfer_metrics(c.timesteps, plain.returns, c.returns, floor, best, threshold, jump,
+        m = transfer_metrics.transfer_metrics(c.timesteps, plain.returns, c.returns, floor, best, threshold, jump_index(c),
                                               None if alone is None else alone.returns, FINAL_EVALUATIONS, reps)  # fmt: skip
         mine, theirs = m["steps to threshold"], m["plain steps to threshold"]
         bound = {(True, False): ">= ", (False, True): "<= ", (True, True): "~ "}.get((theirs.censored, mine.censored), "")

@@ -140,14 +140,12 @@ def database(url: str, beats: dict, attempts: int = 5) -> RDBStorage:
     ones that lose that race (a duplicate type or table) try again, and find the tables made."""
     from sqlalchemy.exc import IntegrityError, ProgrammingError
 
-    for attempt in range(attempts):
+    for attempt in range(attempts - 1):
         try:
             return RDBStorage(url, **beats)
         except (IntegrityError, ProgrammingError):
-            if attempt == attempts - 1:
-                raise
             time.sleep(0.5 * (attempt + 1))
-    raise AssertionError("unreachable")
+    return RDBStorage(url, **beats)
 
 
 def describe_url(url: str) -> str:
