@@ -6,7 +6,8 @@
 # sb3_nsr.transfer.expert_router (env_wrapper): the router with the experts of the task (sb3_nsr/pretrained).
 # NSR-VFT: nsr_tau (the paper's similarity threshold tau: a number, lin_<x> or auto; `tau` stays SB3's soft-update coefficient),
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
-# (env steps of the NSR phase, counted in n_timesteps), nsr_target, routing_rule.
+# (env steps of the NSR phase, counted in n_timesteps; with nsr_patience, an extension off by default, the phase ends
+# once its held-out loss stops improving, nsr_steps its cap), nsr_target, routing_rule; imitation_coef (a number or lin_<x>).
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
 # and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
 # the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).

@@ -123,6 +123,10 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
         assert team_alone.is_file() == result["algo"].startswith("nsr_")  # the NSR learners' teams, router off
         if team_alone.is_file():
             assert np.array_equal(np.load(team_alone)["timesteps"], evaluations["timesteps"])
+            routing = np.load(path.parent / benchmark.ROUTING)
+            assert np.array_equal(routing["timesteps"], evaluations["timesteps"])
+            learning = ~np.isnan(routing["routed_fraction"])  # NaN while the NSR phase runs, then a fraction
+            assert learning.any() and not learning[0] and np.all((routing["routed_fraction"][learning] >= 0) & (routing["routed_fraction"][learning] <= 1))
     report = (tmp_path / "report.md").read_text()
     for experiment in experiments:
         assert (tmp_path / "figures" / f"{experiment.name}.png").is_file()
@@ -130,8 +134,10 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
         for label in experiment.variants:
             assert f"| {label} | 2 |" in report
     rows = [line.strip().strip("|").split("|") for line in report.splitlines() if line.startswith("| nsr_")]
-    experiment_rows = [cells for cells in rows if len(cells) == 8]  # the experiment tables' rows, not the time table's
-    assert experiment_rows and all(cells[-1].strip() for cells in experiment_rows)  # a team-alone final return each
+    experiment_rows = [cells for cells in rows if len(cells) == 9]  # the experiment tables' rows, not the time table's
+    assert experiment_rows and all(cells[-2].strip() for cells in experiment_rows)  # a team-alone final return each
+    # and the routed steps, logged at every evaluation: at 15% of the small budget the NSR phase still runs
+    assert all(cells[-1].strip().startswith("NSR phase / ") for cells in experiment_rows)
     for env_id in ("GridWorldMap1-v0", "GridWorldMap2-v0"):  # Figures 5 and 6(b) from the seed-0 NSR-QMIX runs
         assert (tmp_path / "figures" / f"similarity_{env_id}.png").is_file()
         assert (tmp_path / "figures" / f"trajectory_{env_id}.png").is_file()
@@ -216,8 +222,9 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 8 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert len(jobs) == 10 and {job.algo for job in jobs} == {"nsr_qmix"}
     assert overrides["predator_prey", "nsr_qmix_lin7"] == {"nsr_tau": "lin_7.0", "n_timesteps": 100_000}
     assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {"nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}
     assert overrides["pacman", "nsr_qmix_fraction_imitation"]["nsr_routed_fraction"] == "lin_0.9"
+    assert overrides["pacman", "nsr_qmix_fraction_imitation_decay"]["imitation_coef"] == "lin_1.0"
     assert all(Path(job.run_dir).parent.name == job.label for job in jobs)

@@ -931,3 +931,105 @@ def test_without_imitation_the_loss_is_the_td_loss_alone():
                                          imposed_actions=batch.next_expert_actions)  # fmt: skip
                 expected = LOSSES[model.loss](model.team_value(batch.observations, batch.actions), target)
         assert loss.item() == expected.item()
+
+
+def test_a_decaying_imitation_coef_weighs_the_margin_by_its_value_now():
+    from sb3_nsr.common.value_decomposition import ValueDecomposition
+    from sb3_nsr.transfer.nsr_vft import large_margin_loss
+
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
+                   imitation_coef=LinearSchedule(1.0, 0.0, 1.0), nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
+                   **dict(SMALL, learning_starts=100))  # fmt: skip
+    assert isinstance(model.replay_buffer, RoutedDictReplayBuffer)  # a schedule imitates: it needs the flags
+    model.learn(300)
+    th.manual_seed(0)
+    batch = model.replay_buffer.sample(32)
+    with th.no_grad():
+        td = ValueDecomposition.compute_loss(model, batch)  # the greedy target: plain TD
+        margin = large_margin_loss(model.q_net(batch.observations["obs"]), batch.actions, batch.routed, model.expert_margin)
+        assert margin.item() > 0
+        for progress_remaining in (0.75, 0.0):
+            model._current_progress_remaining = progress_remaining
+            expected = td + progress_remaining * margin
+            assert model.compute_loss(batch).item() == pytest.approx(expected.item(), rel=1e-6)
+
+
+# ------------------------------------------------------------------------------------------- an NSR phase that ends early
+def test_collector_samples_of_chosen_episodes():
+    steps, episodes = _collector_infos()
+    collector = NSRCollector(gamma=0.9, n_step=1, target="literal")
+    for dones, infos in steps:
+        collector.add(dones, infos)
+    views, targets = collector.samples([1])  # the second episode to finish only
+    np.testing.assert_array_equal(views, episodes[1][0])
+    np.testing.assert_array_equal(targets, collector.samples()[1][2:])
+
+
+def test_nsr_model_loss_is_the_mean_squared_error_of_the_known_targets():
+    space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+    th.manual_seed(0)
+    model = NSRModel(space, n_agents=2, net_arch=[8])
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(5, 2, 3)).astype(np.float32)
+    targets = np.array([[1.0, np.nan], [0.0, 2.0], [-1.0, 1.0], [np.nan, np.nan], [3.0, 0.5]], dtype=np.float32)
+    with th.no_grad():
+        predicted = model(th.as_tensor(obs)).numpy()
+    known = ~np.isnan(targets)
+    expected = np.mean((predicted[known] - targets[known]) ** 2)  # 7 known targets of 10
+    assert model.loss(obs, targets, batch_size=2) == pytest.approx(expected, rel=1e-6)
+
+
+class SpyFits(BaseCallback):
+    """Every NSR fit: its samples, the collector's samples then, and those of every HOLDOUT_EVERY-th episode."""
+
+    def __init__(self):
+        super().__init__()
+        self.fits: list[tuple[int, int, int]] = []
+
+    def _on_training_start(self) -> None:
+        from sb3_nsr.transfer.nsr_vft import HOLDOUT_EVERY
+
+        nsr_model, fits = self.model.nsr_model, self.fits
+        fit = nsr_model.fit
+
+        def spied(views, targets, **kwargs):
+            collector = self.model._nsr_collector
+            held_out = range(HOLDOUT_EVERY - 1, collector.n_episodes, HOLDOUT_EVERY)
+            fits.append((len(views), len(collector.samples()[0]), len(collector.samples(held_out)[0]) if held_out else 0))
+            return fit(views, targets, **kwargs)
+
+        nsr_model.fit = spied
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def test_the_nsr_phase_ends_once_the_held_out_loss_stops_improving(tmp_path):
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_steps=20_000, nsr_patience=1, nsr_check_freq=100,
+                   seed=0, nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
+    spy = SpyFits()
+    model.learn(6_000, callback=spy)
+    steps, losses = model.nsr_check_steps, model.nsr_holdout_losses
+    # It stopped at the first check whose loss was no better than the best before it, and not before.
+    assert losses[-1] >= min(losses[:-1]) and all(losses[k] < min(losses[:k]) for k in range(1, len(losses) - 1))
+    assert model.nsr_phase_end == steps[-1] == model.nsr_phase_steps < 6_000 and model.nsr_fitted
+    assert all(b - a >= 100 for a, b in zip(steps, steps[1:]))
+    # Every check fitted on the episodes but the held-out ones; the final fit took them all.
+    assert len(spy.fits) == len(steps) + 1
+    for n_samples, collected, held_out in spy.fits[:-1]:
+        assert held_out > 0 and n_samples == collected - held_out
+    assert spy.fits[-1][0] == spy.fits[-1][1]
+    # The team learned from the phase's end on: every agent step after it counted.
+    assert model.learning_agent_steps == 2 * (6_000 - model.nsr_phase_end)
+    model.save(tmp_path / "model.zip")
+    loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env())
+    assert (loaded.nsr_check_steps, loaded.nsr_holdout_losses, loaded.nsr_phase_end) == (steps, losses, model.nsr_phase_end)
+
+
+def test_without_patience_or_past_its_cap_the_nsr_phase_takes_nsr_steps():
+    for patience in (None, 1_000):
+        model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_steps=300, nsr_patience=patience, nsr_check_freq=100,
+                       seed=0, nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
+        model.learn(500)
+        assert model.nsr_phase_end is None and model.nsr_phase_steps == 300
+        assert model.learning_agent_steps == 2 * 200
+        assert (len(model.nsr_check_steps) > 0) == (patience is not None)

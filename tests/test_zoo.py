@@ -28,7 +28,7 @@ from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
 from sb3_nsr.transfer import expert_router
 from zoo import hyperparams as hp
 from zoo import registry
-from zoo.callbacks import RoutedEvalCallback, TeamAloneEvalCallback
+from zoo.callbacks import RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
 from zoo.exp_manager import ExperimentManager
 from zoo.train import get_parser
 
@@ -440,6 +440,9 @@ BAD_RANGES = [
     ("nsr_qmix", "n_step:0", "n_step must be at least 1"),
     ("nsr_qmix", "delta:1.5", "delta must be in [0, 1]"),
     ("nsr_qmix", "nsr_steps:0", "nsr_steps must be at least 1"),
+    ("nsr_qmix", "nsr_patience:0", "nsr_patience must be at least 1"),
+    ("nsr_vdn", ["nsr_patience:2", "nsr_check_freq:0"], "nsr_check_freq must be at least 1"),
+    ("nsr_qmix", "imitation_coef:lin_-1.0", "imitation_coef must be at least 0, got -1.0 (its schedule at the start"),
     ("nsr_qmix", "imitation_coef:-1", "imitation_coef must be at least 0"),
     ("nsr_vdn", "expert_margin:0", "expert_margin must be positive"),
     ("nsr_vdn", ["nsr_tau:auto", "nsr_routed_fraction:1.5"], "nsr_routed_fraction must be in [0, 1]"),
@@ -514,6 +517,18 @@ def test_steps_to_solve_writes_and_resumes(tmp_path, capsys):
     assert "0 runs to go (1 already in" in capsys.readouterr().out
 
 
+def test_steps_to_solve_adds_a_new_column_to_an_old_file(tmp_path):
+    from zoo import steps_to_solve
+
+    old = tmp_path / "old.csv"
+    old.write_text("env,algo,seed,solved,steps,budget,routed_fraction,seconds\nGridWorldMap1-v0,qmix,0,True,9000,200000,nan,20.0\n")
+    row = {"env": "GridWorldMap1-v0", "algo": "nsr_qmix", "seed": 0, "solved": True, "steps": 8000, "budget": 200000,
+           "routed_fraction": 0.5, "seconds": 10.0, "nsr_phase_steps": 4000}  # fmt: skip
+    steps_to_solve.append_row(old, row)
+    rows = steps_to_solve.read_rows(old)
+    assert [(r["algo"], r["steps"], r["nsr_phase_steps"]) for r in rows] == [("qmix", "9000", ""), ("nsr_qmix", "8000", "4000")]
+
+
 def test_update_flops_counts_the_update_by_hand():
     from zoo.throughput import update_flops
 
@@ -557,3 +572,19 @@ def test_team_alone_evaluation_turns_routing_off(tmp_path):
     assert alone.last_mean_reward == evaluate_policy(model, team_env, n_eval_episodes=1)[0]
     assert alone.last_mean_reward != routed.last_mean_reward
     assert len(np.load(tmp_path / "alone" / "evaluations.npz")["timesteps"]) == 2
+
+
+def test_the_routing_log_counts_each_interval_of_the_learning_phase(tmp_path):
+    env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=0, wrapper_class=expert_router)
+    model = NSRVDN("MlpPolicy", env, nsr_tau=lambda progress: 2.0 * progress, nsr_steps=200, learning_starts=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]))  # fmt: skip
+    log = RoutingLogCallback(tmp_path / "routing.npz", log_freq=100)
+    model.learn(600, callback=log)
+    routing = np.load(tmp_path / "routing.npz")
+    np.testing.assert_array_equal(routing["timesteps"], [100, 200, 300, 400, 500, 600])
+    fractions = routing["routed_fraction"]
+    assert np.isnan(fractions[:2]).all()  # the NSR phase: nothing routed or learned yet
+    # Four intervals of 100 team steps each: their mean is the run's routed fraction.
+    assert np.mean(fractions[2:]) == pytest.approx(model.routed_fraction)
+    # tau as the last step read it: SB3 updates the progress before each step
+    np.testing.assert_allclose(routing["nsr_tau"], 2.0 * (1 - (routing["timesteps"] - 1) / 600))

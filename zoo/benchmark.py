@@ -67,6 +67,8 @@ FINAL_EVALUATIONS = 3
 JUMP_START = 0.15
 #: Folder, in an NSR learner's run, of the evaluations of its team alone (router off).
 TEAM_ALONE = "team_alone"
+#: File, in an NSR learner's run, of its routed fraction and tau at every evaluation (:class:`zoo.callbacks.RoutingLogCallback`).
+ROUTING = "routing.npz"
 
 
 @dataclass(frozen=True)
@@ -97,7 +99,8 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     Issue 18's ways for the router to hand control to the team, for NSR-VDN and NSR-QMIX: tau decaying from
     ``start_tau`` (where the shipped router hands nearly every step to the experts) to 0, without and with DQfD's
     imitation on the routed steps (``imitation_coef``); and tau from the NSR phase's own D, by the two-class
-    split (``auto``) or by a routed fraction decaying from 90% of the phase's states to none, with imitation.
+    split (``auto``) or by a routed fraction decaying from 90% of the phase's states to none, with imitation of a
+    constant weight or one decaying to none with it (``_decay``: by the end TD alone decides every action).
     """
     variants = {}
     for algo in ("nsr_vdn", "nsr_qmix"):
@@ -105,7 +108,9 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         variants[f"{algo}_lin{start_tau:g}"] = (algo, decaying)
         variants[f"{algo}_lin{start_tau:g}_imitation"] = (algo, {**decaying, "imitation_coef": 1.0})
         variants[f"{algo}_auto"] = (algo, {"nsr_tau": "auto"})
-        variants[f"{algo}_fraction_imitation"] = (algo, {"nsr_tau": "auto", "nsr_routed_fraction": "lin_0.9", "imitation_coef": 1.0})
+        fraction = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_0.9"}
+        variants[f"{algo}_fraction_imitation"] = (algo, {**fraction, "imitation_coef": 1.0})
+        variants[f"{algo}_fraction_imitation_decay"] = (algo, {**fraction, "imitation_coef": "lin_1.0"})
     return variants
 
 
@@ -146,7 +151,7 @@ def run_job(job: Job) -> dict[str, Any]:
     """Train one seed, writing its evaluations as it goes and ``result.json`` at the end."""
     import torch as th
 
-    from zoo.callbacks import RoutedEvalCallback, TeamAloneEvalCallback
+    from zoo.callbacks import RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
     from zoo.user_tasks import import_task_modules
 
     th.set_num_threads(1)
@@ -158,9 +163,10 @@ def run_job(job: Job) -> dict[str, Any]:
     evaluation = RoutedEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
                                     eval_freq=eval_every, log_path=str(run_dir), verbose=0)  # fmt: skip
     callbacks = [evaluation]
-    if hasattr(shipped.model, "configure_router"):  # NSR-VFT: also the team alone, on the same episodes
+    if hasattr(shipped.model, "configure_router"):  # NSR-VFT: also the team alone, on the same episodes, and its routing
         callbacks.append(TeamAloneEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
                                                eval_freq=eval_every, log_path=str(run_dir / TEAM_ALONE), verbose=0))  # fmt: skip
+        callbacks.append(RoutingLogCallback(run_dir / ROUTING, eval_every))
     start = time.perf_counter()
     shipped.model.learn(shipped.n_timesteps, callback=callbacks)
     seconds = time.perf_counter() - start
@@ -292,11 +298,13 @@ def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local",
 # ------------------------------------------------------------------------------------------------ report
 @dataclass
 class Curves:
-    """The finished seeds of one label: evaluation steps and returns (seeds, points)."""
+    """The finished seeds of one label: evaluation steps and returns (seeds, points); for an NSR learner whose
+    runs logged it, the fraction of the steps routed since the previous evaluation (seeds, points)."""
 
     timesteps: np.ndarray
     returns: np.ndarray
     results: list[dict[str, Any]]
+    routed: np.ndarray | None = None
 
     @property
     def mean(self) -> np.ndarray:
@@ -320,7 +328,10 @@ def load_curves(out: Path, experiment: str, label: str, team_alone: bool = False
     length = min(len(d["timesteps"]) for d in data)
     returns = np.stack([d["results"][:length].mean(axis=1) for d in data])
     results = [json.loads((p / "result.json").read_text()) for p in runs]
-    return Curves(data[0]["timesteps"][:length], returns, results)
+    routed = None
+    if not team_alone and all((p / ROUTING).is_file() for p in runs):
+        routed = np.stack([np.load(p / ROUTING)["routed_fraction"][:length] for p in runs])
+    return Curves(data[0]["timesteps"][:length], returns, results, routed)
 
 
 def jump_index(curves: Curves) -> int:
@@ -387,8 +398,8 @@ def experiment_table(
         "of each seed's first evaluation at or above it (a seed that never got there counts as the budget, marked "
         ">=), with the number of seeds that got there.", "",
         f"| run | seeds | return at {JUMP_START:.0%} of the budget | final return | steps to 90% "
-        "| baseline steps / these steps | steps/s | final return, team alone |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        f"| baseline steps / these steps | steps/s | final return, team alone | routed steps, at {JUMP_START:.0%} / in all |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]  # fmt: skip
     for label, c in curves.items():
         baseline = BASELINE[c.results[0]["algo"]]
@@ -400,8 +411,22 @@ def experiment_table(
         alone = team_alone.get(label)
         alone_final = f"{alone.final.mean():.2f} +- {alone.final.std():.2f}" if alone is not None else ""
         lines.append(f"| {label} | {len(c.results)} | {early:.2f} | {c.final.mean():.2f} +- {c.final.std():.2f} | "
-                     f"{format_steps(steps[label], budget[label])} | {ratio} | {speed:,.0f} | {alone_final} |")  # fmt: skip
+                     f"{format_steps(steps[label], budget[label])} | {ratio} | {speed:,.0f} | {alone_final} | "
+                     f"{routed_steps(c)} |")  # fmt: skip
     return lines
+
+
+def routed_steps(curves: Curves) -> str:
+    """The routed fraction of the agents' steps just before the jump-start evaluation and over the whole run, as
+    means over seeds ("" for a learner that does not route; the first part only where the runs logged it)."""
+    overall = [r.get("routed_fraction") for r in curves.results]
+    if None in overall:
+        return ""
+    at_jump = ""
+    if curves.routed is not None:
+        fractions = curves.routed[:, jump_index(curves)]
+        at_jump = "NSR phase / " if np.isnan(fractions).all() else f"{np.nanmean(fractions):.0%} / "
+    return f"{at_jump}{np.mean(overall):.0%}"
 
 
 #: Fewer seeds than this give no confidence intervals worth printing.

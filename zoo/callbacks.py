@@ -4,10 +4,12 @@ that feed an Optuna pruner."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import numpy as np
 import optuna
 import torch as th
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from wrappers.info_keys import TEAM
@@ -46,6 +48,33 @@ class TeamAloneEvalCallback(EvalCallback):
             configure_eval_env(self.model, self.eval_env)
             self.eval_env.env_method("set_mode", TEAM)
         return super()._on_step()
+
+
+class RoutingLogCallback(BaseCallback):
+    """
+    The routing of an NSR-VFT learner over training: every ``log_freq`` calls (the evaluations' rhythm), the env
+    steps, the fraction of the agents' steps the experts took since the last row (NaN in the NSR phase), and tau
+    now, saved to ``log_path`` (an ``.npz`` of ``timesteps``, ``routed_fraction`` and ``nsr_tau``) as it goes.
+    """
+
+    def __init__(self, log_path: str | Path, log_freq: int, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.log_path, self.log_freq = Path(log_path), log_freq
+        self.rows: list[tuple[int, float, float]] = []
+
+    def _on_training_start(self) -> None:
+        self._counted = (self.model.routed_agent_steps, self.model.learning_agent_steps)
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.log_freq == 0:
+            routed, steps = self.model.routed_agent_steps, self.model.learning_agent_steps
+            new_routed, new_steps = routed - self._counted[0], steps - self._counted[1]
+            self._counted = (routed, steps)
+            self.rows.append((self.num_timesteps, new_routed / new_steps if new_steps else math.nan, self.model.current_nsr_tau))
+            timesteps, fractions, taus = map(np.array, zip(*self.rows))
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(self.log_path, timesteps=timesteps, routed_fraction=fractions, nsr_tau=taus)
+        return True
 
 
 class TrialEvalCallback(RoutedEvalCallback):

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds"]
+FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds", "nsr_phase_steps"]
 
 
 def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple = ((), ())) -> dict:
@@ -55,7 +55,7 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
     return {
         "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= solved_return - 0.1,
         "steps": model.num_timesteps, "budget": shipped.n_timesteps, "routed_fraction": round(routed, 3),
-        "seconds": round(time.perf_counter() - start, 1),
+        "seconds": round(time.perf_counter() - start, 1), "nsr_phase_steps": getattr(model, "nsr_phase_steps", ""),
     }  # fmt: skip
 
 
@@ -68,6 +68,15 @@ def read_rows(path: Path) -> list[dict]:
         return []
     with open(path) as f:
         return list(csv.DictReader(f))
+
+
+def append_row(path: Path, row: dict) -> None:
+    """Add a finished run; the file is rewritten whole, so that one written before a column existed gets it (empty)."""
+    rows = [*read_rows(path), row]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, FIELDS, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def plot(rows: list[dict], algos: list[str], path: Path) -> None:
@@ -129,12 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
     with context.Pool(args.workers, maxtasksperchild=1) as pool:
         for row in pool.imap_unordered(_run_job, jobs):
-            new_file = not csv_path.is_file()
-            with open(csv_path, "a", newline="") as f:
-                writer = csv.DictWriter(f, FIELDS)
-                if new_file:
-                    writer.writeheader()
-                writer.writerow(row)
+            append_row(csv_path, row)
             print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
                   f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
 
@@ -147,6 +151,10 @@ def main(argv: list[str] | None = None) -> int:
         if steps:
             solved = sum(r["solved"] == "True" for r in mine)
             print(f"| {algo} | {', '.join(f'{s:,}' for s in steps)} | {np.mean(steps):,.0f} | {solved}/{len(mine)} |")
+    for algo in args.algos:
+        phases = [r.get("nsr_phase_steps") or "?" for r in sorted(rows, key=lambda r: int(r["seed"])) if r["algo"] == algo]
+        if algo.startswith("nsr_") and phases:
+            print(f"{algo}: NSR phase steps per seed {', '.join(phases)}")
     print(f"\nWrote {csv_path} and {png_path}")
     return 0
 

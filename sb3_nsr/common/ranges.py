@@ -29,6 +29,8 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "expert_margin": (lambda v: v > 0, "positive"),
     "nsr_routed_fraction": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "nsr_steps": (lambda v: v >= 1, "at least 1"),
+    "nsr_patience": (lambda v: v >= 1, "at least 1"),
+    "nsr_check_freq": (lambda v: v >= 1, "at least 1"),
     "pretrain_steps": (lambda v: v >= 0, "at least 0"),
     "pretrain_epsilon": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "alpha": (lambda v: 0 <= v <= 1, "in [0, 1]"),

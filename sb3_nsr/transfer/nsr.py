@@ -19,6 +19,7 @@ at ``t + N``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -136,10 +137,11 @@ class NSRCollector:
         state.setdefault("_expert_values", [np.full(targets.shape, np.nan, dtype=np.float32) for targets in state["_targets"]])
         self.__dict__.update(state)
 
-    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+    def samples(self, episodes: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The finished episodes' views (n, n_agents, *view) and targets (n, n_agents); NaN where an agent had
-        already finished (its view no longer belongs to its episode)."""
-        return np.concatenate(self._views), np.concatenate(self._targets)
+        already finished (its view no longer belongs to its episode). ``episodes``: only these, by finishing order."""
+        chosen = range(self.n_episodes) if episodes is None else episodes
+        return np.concatenate([self._views[i] for i in chosen]), np.concatenate([self._targets[i] for i in chosen])
 
     def expert_values(self) -> np.ndarray:
         """``q_i(s_i, pi_i(s_i))`` of each agent's expert at the views of :meth:`samples`, shape (n, n_agents)."""
@@ -242,6 +244,18 @@ class NSRModel(nn.Module):
                 epoch.append(loss.item())
             losses.append(float(np.mean(epoch)))
         return losses
+
+    @th.no_grad()
+    def loss(self, local_obs: np.ndarray, targets: np.ndarray, batch_size: int = 1024) -> float:
+        """The mean squared error on samples as :meth:`fit` takes them (held-out ones), NaN targets left out."""
+        obs_tensor, target_tensor = th.as_tensor(local_obs), th.as_tensor(targets, dtype=th.float32)
+        squared, count = 0.0, 0
+        for start in range(0, len(obs_tensor), batch_size):
+            target = target_tensor[start : start + batch_size]
+            known = ~th.isnan(target)
+            squared += float(((self(obs_tensor[start : start + batch_size]) - target.nan_to_num())[known] ** 2).sum())
+            count += int(known.sum())
+        return squared / count if count else float("nan")
 
 
 def nsr_distance(nsr_values: np.ndarray, expert_q_values: np.ndarray) -> np.ndarray:

@@ -29,6 +29,8 @@ from wrappers.info_keys import EXPERTS, ROUTE, RULES
 BOOTSTRAPS = ("greedy", "executed")
 #: ``nsr_tau`` chosen from the NSR phase's distances.
 AUTO = "auto"
+#: With ``nsr_patience``: every this-many-th finished episode of the NSR phase is held out of the checks' fits.
+HOLDOUT_EVERY = 5
 
 
 def routing_statistic(distances: np.ndarray, rule: str) -> np.ndarray:
@@ -94,7 +96,7 @@ class NSRValueTransfer(RoutedTeam):
         (:func:`sb3_nsr.transfer.nsr.two_class_threshold`), kept in ``auto_nsr_tau`` and saved with the model
     :param n_step: N, the window of the N-step returns
     :param delta: probability that an agent follows its expert during the NSR phase
-    :param nsr_steps: env steps of the NSR phase
+    :param nsr_steps: env steps of the NSR phase (with ``nsr_patience``, the most it may take)
     :param nsr_target: ``"bootstrapped"`` (default, measured in ``BENCHMARKS.md``) or ``"literal"``
     :param routing_rule: ``"joint"`` (the paper's) or ``"per_agent"`` (each agent follows its expert where its
         own ``D`` is small)
@@ -113,8 +115,16 @@ class NSRValueTransfer(RoutedTeam):
     :param imitation_coef: weight of DQfD's large-margin loss (:func:`large_margin_loss`) on the routed steps, an
         extension: the team learns to choose its experts' actions where they acted, so that when tau hands a state
         to the team (a decaying ``nsr_tau`` schedule) its greedy action there is the expert's; 0 is the paper's
-        NSR-VFT. Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
+        NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to 0, so that the TD loss alone decides the
+        team's actions by the end, also in the states the experts acted in). Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
+    :param nsr_patience: ``None`` for the paper's fixed phase of ``nsr_steps``; otherwise the phase ends once it
+        has learned enough (an extension): every ``nsr_check_freq`` env steps the NSR networks are fitted further
+        (``nsr_kwargs``' fit, on from the last check) on the phase's finished episodes but every
+        ``HOLDOUT_EVERY``-th, and scored on those held out (``nsr/holdout_loss``); once that loss has not gone
+        below its best for ``nsr_patience`` checks in a row, the phase ends (``nsr_phase_end``, logged as
+        ``nsr/phase_steps``) and the networks get their final fit on every episode
+    :param nsr_check_freq: env steps between those checks
     :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau is set so that this fraction of the NSR phase's
         states would be routed (a quantile of the routing rule's D there) instead of by the two-class split: a
         number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
@@ -150,12 +160,14 @@ class NSRValueTransfer(RoutedTeam):
         n_step: int = 1,
         delta: float = 0.8,
         nsr_steps: int = 10_000,
+        nsr_patience: int | None = None,
+        nsr_check_freq: int = 1000,
         nsr_target: str = "bootstrapped",
         routing_rule: str = "joint",
         nsr_kwargs: dict[str, Any] | None = None,
         nsr_reset_options: dict[str, Any] | None = None,
         nsr_bootstrap: str = "executed",
-        imitation_coef: float = 0.0,
+        imitation_coef: float | Schedule = 0.0,
         expert_margin: float = 0.8,
         nsr_routed_fraction: float | Schedule | None = None,
         stats_window_size: int = 100,
@@ -176,11 +188,14 @@ class NSRValueTransfer(RoutedTeam):
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
         check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps, imitation_coef=imitation_coef,
                      expert_margin=expert_margin)  # fmt: skip
+        if nsr_patience is not None:
+            check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
         if nsr_routed_fraction is not None:
             if nsr_tau != AUTO:
                 raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r}")
             check_ranges(nsr_routed_fraction=nsr_routed_fraction)
-        if nsr_bootstrap == "executed" or imitation_coef > 0:
+        imitates = callable(imitation_coef) or imitation_coef > 0
+        if nsr_bootstrap == "executed" or imitates:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
             if not issubclass(replay_buffer_class, RoutedDictReplayBuffer):
                 needs = "nsr_bootstrap='executed'" if nsr_bootstrap == "executed" else "imitation_coef > 0"
@@ -195,6 +210,12 @@ class NSRValueTransfer(RoutedTeam):
         self.n_step = n_step
         self.delta = delta
         self.nsr_steps = nsr_steps
+        self.nsr_patience = nsr_patience
+        self.nsr_check_freq = nsr_check_freq
+        #: with nsr_patience: the env steps and the held-out loss of every check so far, and where the phase ended
+        self.nsr_check_steps: list[int] = []
+        self.nsr_holdout_losses: list[float] = []
+        self.nsr_phase_end: int | None = None
         self.nsr_target = nsr_target
         self.routing_rule = routing_rule
         self.nsr_kwargs = dict(nsr_kwargs or {})
@@ -265,7 +286,15 @@ class NSRValueTransfer(RoutedTeam):
             return math.nan if self.auto_nsr_tau is None else self.auto_nsr_tau
         return float(tau(progress) if callable(tau) else tau)
 
+    @property
+    def current_imitation_coef(self) -> float:
+        """``imitation_coef`` now: its schedule's value at the current progress, or the number it is."""
+        coef = self.imitation_coef
+        return float(coef(self._current_progress_remaining) if callable(coef) else coef)
+
     def _on_step(self) -> None:
+        if self._current_phase == "nsr" and self.nsr_patience is not None:
+            self._check_nsr_phase()
         super()._on_step()
         if self._current_phase == "learn":
             tau = self.current_nsr_tau
@@ -275,13 +304,38 @@ class NSRValueTransfer(RoutedTeam):
             self.logger.record("nsr/tau", tau)
 
     @property
+    def nsr_phase_steps(self) -> int:
+        """The env steps the NSR phase took (or takes, if it has not ended): ``nsr_steps``, or fewer with
+        ``nsr_patience``."""
+        return self.nsr_steps if self.nsr_phase_end is None else min(self.nsr_phase_end, self.nsr_steps)
+
+    @property
     def routed_fraction(self) -> float:
         """Of the agents' steps since the NSR phase, the fraction the experts took (NaN before any)."""
         return self.routed_agent_steps / self.learning_agent_steps if self.learning_agent_steps else float("nan")
 
     # ------------------------------------------------------------------------------------------- phases
     def _phase(self, num_timesteps: int) -> str:
-        return "nsr" if num_timesteps < self.nsr_steps and not self.nsr_fitted else "learn"
+        ended = self.nsr_fitted or self.nsr_phase_end is not None
+        return "nsr" if num_timesteps < self.nsr_steps and not ended else "learn"
+
+    def _check_nsr_phase(self) -> None:
+        """With ``nsr_patience``, every ``nsr_check_freq`` steps: fit on, score the held-out episodes, and end the
+        phase (``nsr_phase_end``) once the score has not improved on its best for ``nsr_patience`` checks."""
+        last = self.nsr_check_steps[-1] if self.nsr_check_steps else 0
+        held_out = list(range(HOLDOUT_EVERY - 1, self._nsr_collector.n_episodes, HOLDOUT_EVERY))
+        if self.num_timesteps - last < self.nsr_check_freq or not held_out:
+            return
+        kept = [i for i in range(self._nsr_collector.n_episodes) if i % HOLDOUT_EVERY != HOLDOUT_EVERY - 1]
+        seed = None if self.seed is None else self.seed + len(self.nsr_check_steps)
+        self.nsr_model.fit(*self._nsr_collector.samples(kept), seed=seed, **self._nsr_fit_kwargs)
+        loss = self.nsr_model.loss(*self._nsr_collector.samples(held_out))
+        self.nsr_check_steps.append(self.num_timesteps)
+        self.nsr_holdout_losses.append(loss)
+        self.logger.record("nsr/holdout_loss", loss)
+        losses = self.nsr_holdout_losses
+        if len(losses) - 1 - int(np.argmin(losses)) >= self.nsr_patience:
+            self.nsr_phase_end = self.num_timesteps
 
     def _expert_probability(self, phase: str) -> float | None:
         return self.delta if phase == "nsr" else None
@@ -318,6 +372,7 @@ class NSRValueTransfer(RoutedTeam):
         losses = self.nsr_model.fit(views, targets, seed=self.seed, **self._nsr_fit_kwargs)
         self.logger.record("nsr/fit_loss", losses[-1])
         self.logger.record("nsr/fit_samples", len(views))
+        self.logger.record("nsr/phase_steps", self.nsr_phase_steps)
         if self.nsr_tau == AUTO:
             distances = self._phase_distances(views, targets)
             if self.nsr_routed_fraction is None:
@@ -346,10 +401,11 @@ class NSRValueTransfer(RoutedTeam):
             target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones,
                                     imposed=replay_data.next_routed, imposed_actions=replay_data.next_expert_actions)  # fmt: skip
         loss = LOSSES[self.loss](self.q_net.mix(chosen, observations["state"]), target)
-        if self.imitation_coef > 0:
+        coef = self.current_imitation_coef
+        if coef > 0:
             margin = large_margin_loss(agent_values, replay_data.actions, replay_data.routed, self.expert_margin)
             self._margin_losses.append(margin.item())
-            loss = loss + self.imitation_coef * margin
+            loss = loss + coef * margin
         return loss
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
@@ -391,6 +447,7 @@ class NSRValueTransfer(RoutedTeam):
             self.logger.record("nsr/distance_mean", float(distances.mean()))
         if self._margin_losses:
             self.logger.record("train/imitation_loss", float(np.mean(self._margin_losses)))
+            self.logger.record("train/imitation_coef", self.current_imitation_coef)
         self._routed, self._distances, self._margin_losses = [], [], []
         super().dump_logs()
 
