@@ -100,7 +100,8 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     ``start_tau`` (where the shipped router hands nearly every step to the experts) to 0, without and with DQfD's
     imitation on the routed steps (``imitation_coef``); and tau from the NSR phase's own D, by the two-class
     split (``auto``) or by a routed fraction decaying from 90% of the phase's states to none, with imitation of a
-    constant weight or one decaying to none with it (``_decay``: by the end TD alone decides every action).
+    constant weight or one decaying to none with it (``_decay``: by the end TD alone decides every action), and
+    with an NSR phase that ends once its held-out loss stops improving (``_early``).
     """
     variants = {}
     for algo in ("nsr_vdn", "nsr_qmix"):
@@ -111,6 +112,7 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         fraction = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_0.9"}
         variants[f"{algo}_fraction_imitation"] = (algo, {**fraction, "imitation_coef": 1.0})
         variants[f"{algo}_fraction_imitation_decay"] = (algo, {**fraction, "imitation_coef": "lin_1.0"})
+        variants[f"{algo}_fraction_imitation_early"] = (algo, {**fraction, "imitation_coef": 1.0, "nsr_patience": 2})
     return variants
 
 
@@ -191,15 +193,16 @@ def plan(
     params: dict[str, Any] | None = None,
     algos: list[str] | None = None,
     task_modules: tuple[tuple[str, ...], tuple[str, ...]] = ((), ()),
+    labels: list[str] | None = None,
 ) -> list[Job]:
     """Every run of the suite, finished or not; ``params`` override every run's hyperparameters, ``algos`` keeps
-    the runs of those algorithms only."""
+    the runs of those algorithms only, ``labels`` those of these variants."""
     jobs = []
     for experiment in experiments:
         n_episodes = min(experiment.n_eval_episodes, 2) if budget == "small" else experiment.n_eval_episodes
         for seed in range(seeds):  # seed by seed, so that a suite stopped early has every label's first seeds
             for label, (algo, variant) in experiment.variants.items():
-                if algos and algo not in algos:
+                if (algos and algo not in algos) or (labels and label not in labels):
                     continue
                 budget_overrides = SMALL_BUDGET if budget == "small" else {"n_timesteps": experiment.n_timesteps}
                 overrides = {**(params or {}), **variant, **budget_overrides}
@@ -630,6 +633,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="results folder (default benchmarks/<suite>_<budget>)")
     parser.add_argument("--only", nargs="+", default=None, help="experiment names")
     parser.add_argument("--algos", nargs="+", choices=ALL_ALGOS, default=None, help="run only these algorithms")
+    parser.add_argument("--labels", nargs="+", default=None, help="run only these variants (a suite's labels, e.g. nsr_qmix_auto)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
     parser.add_argument("--report-only", action="store_true", help="tables and figures of the finished runs")
     parser.add_argument("--threshold-from", type=Path, default=None, help="the folder whose best final returns set the thresholds")
@@ -652,11 +656,13 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             parser.error(f"unknown experiments {sorted(unknown)}; the suite has {[e.name for e in experiments]}")
         experiments = tuple(e for e in experiments if e.name in args.only)
+    if args.labels and (unknown := set(args.labels) - {label for e in experiments for label in e.variants}):
+        parser.error(f"unknown labels {sorted(unknown)}; the experiments have {sorted({l for e in experiments for l in e.variants})}")
     out = args.out or Path("benchmarks") / f"{args.suite}_{args.budget}"
     out.mkdir(parents=True, exist_ok=True)
     if not args.report_only:
         log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
-        jobs = plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos, task_modules)
+        jobs = plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos, task_modules, args.labels)
         run_suite(jobs, args.workers, log, args.launcher, args.address)
     path = report(args.suite, SUITES[args.suite], out, args.threshold_from)
     print(path.read_text())

@@ -73,8 +73,9 @@ class NSRValueTransfer(RoutedTeam):
     NSR-VFT: learn where the team task differs from the agents' source tasks, and let the experts act
     everywhere else.
 
-    1. **NSR phase** (Algorithm 2, lines 1-12), the first ``nsr_steps`` env steps: each agent executes its
-       expert's greedy action with probability ``delta``, otherwise a random one; every finished episode gives
+    1. **NSR phase** (Algorithm 2, lines 1-12), the first ``nsr_steps`` env steps (or fewer, ``nsr_patience``):
+       each agent executes its expert's greedy action with probability ``delta``, otherwise a random one; every
+       finished episode gives
        each agent's N-step returns of its own reward (``nsr_target``, see :mod:`sb3_nsr.transfer.nsr`), and at
        the end of the phase the NSR networks ``R(s_i; psi_i)`` are fitted to them. The team does not learn yet.
     2. **Routed learning** (lines 13-21): :class:`wrappers.NSRRouter` computes
@@ -116,7 +117,8 @@ class NSRValueTransfer(RoutedTeam):
         extension: the team learns to choose its experts' actions where they acted, so that when tau hands a state
         to the team (a decaying ``nsr_tau`` schedule) its greedy action there is the expert's; 0 is the paper's
         NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to 0, so that the TD loss alone decides the
-        team's actions by the end, also in the states the experts acted in). Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
+        team's actions by the end, also in the states the experts acted in). Needs
+        :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
     :param nsr_patience: ``None`` for the paper's fixed phase of ``nsr_steps``; otherwise the phase ends once it
         has learned enough (an extension): every ``nsr_check_freq`` env steps the NSR networks are fitted further
