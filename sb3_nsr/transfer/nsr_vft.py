@@ -75,9 +75,9 @@ class NSRValueTransfer(RoutedTeam):
 
     1. **NSR phase** (Algorithm 2, lines 1-12), the first ``nsr_steps`` env steps (or fewer, ``nsr_patience``):
        each agent executes its expert's greedy action with probability ``delta``, otherwise a random one; every
-       finished episode gives
-       each agent's N-step returns of its own reward (``nsr_target``, see :mod:`sb3_nsr.transfer.nsr`), and at
-       the end of the phase the NSR networks ``R(s_i; psi_i)`` are fitted to them. The team does not learn yet.
+       finished episode gives each agent's N-step returns of its own reward (``nsr_target``, see
+       :mod:`sb3_nsr.transfer.nsr`), and at the end of the phase the NSR networks ``R(s_i; psi_i)`` are fitted to
+       them. The team does not learn yet.
     2. **Routed learning** (lines 13-21): :class:`wrappers.NSRRouter` computes
        ``D(s_i) = |R(s_i) - q_i(s_i, pi_i(s_i))|``; where ``max_i D(s_i) <= nsr_tau`` (``routing_rule="joint"``) the
        experts' greedy actions are executed, elsewhere the team's. The replay buffer holds the executed actions,
