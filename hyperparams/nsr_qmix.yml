@@ -6,8 +6,9 @@
 # sb3_nsr.transfer.expert_router (env_wrapper): the router with the experts of the task (sb3_nsr/pretrained).
 # NSR-VFT: nsr_tau (the paper's similarity threshold tau: a number, lin_<x> or auto; `tau` stays SB3's soft-update coefficient),
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
-# (env steps of the NSR phase, counted in n_timesteps; with nsr_patience, an extension off by default, the phase ends
-# once its held-out loss stops improving, nsr_steps its cap), nsr_target, routing_rule; imitation_coef (a number or lin_<x>).
+# (env steps of the NSR phase, counted in n_timesteps), nsr_patience and nsr_check_freq (an extension: the phase ends once
+# its held-out loss stops improving, nsr_steps its cap; null: the paper's fixed phase), nsr_target, routing_rule,
+# imitation_coef (a number or lin_<x>).
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
 # and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
 # the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).
@@ -29,6 +30,10 @@ default:
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
+  # The phase ends once its held-out loss has not improved for 2 checks, every 1000 steps (measured on
+  # both grid maps and a map of a user's: BENCHMARKS.md, "An NSR phase that ends when it has learned enough").
+  nsr_patience: 2
+  nsr_check_freq: 1000
   nsr_target: bootstrapped
   routing_rule: joint
   nsr_bootstrap: executed
@@ -51,6 +56,10 @@ GridWorldMap1-v0:
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
+  # The phase ends once its held-out loss has not improved for 2 checks, every 1000 steps (measured on
+  # both grid maps and a map of a user's: BENCHMARKS.md, "An NSR phase that ends when it has learned enough").
+  nsr_patience: 2
+  nsr_check_freq: 1000
   nsr_target: bootstrapped
   routing_rule: joint
   # The TD target values the next state by the action the router will execute there. With the paper's greedy
@@ -76,6 +85,10 @@ GridWorldMap2-v0:
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
+  # The phase ends once its held-out loss has not improved for 2 checks, every 1000 steps (measured on
+  # both grid maps and a map of a user's: BENCHMARKS.md, "An NSR phase that ends when it has learned enough").
+  nsr_patience: 2
+  nsr_check_freq: 1000
   nsr_target: bootstrapped
   routing_rule: joint
   # The TD target values the next state by the action the router will execute there. With the paper's greedy
@@ -102,6 +115,9 @@ PredatorPrey-v0:
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
+  # The paper's fixed NSR phase: the early end is measured on the grid worlds only (BENCHMARKS.md,
+  # "An NSR phase that ends when it has learned enough"); these ids' benchmarks ran the fixed phase.
+  nsr_patience: null
   nsr_target: bootstrapped
   routing_rule: joint
   # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").
@@ -125,6 +141,9 @@ PacMan-v0:
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
+  # The paper's fixed NSR phase: the early end is measured on the grid worlds only (BENCHMARKS.md,
+  # "An NSR phase that ends when it has learned enough"); these ids' benchmarks ran the fixed phase.
+  nsr_patience: null
   nsr_target: bootstrapped
   routing_rule: joint
   # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").

@@ -101,7 +101,8 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     imitation on the routed steps (``imitation_coef``); and tau from the NSR phase's own D, by the two-class
     split (``auto``) or by a routed fraction decaying from 90% of the phase's states to none, with imitation of a
     constant weight or one decaying to none with it (``_decay``: by the end TD alone decides every action), and
-    with an NSR phase that ends once its held-out loss stops improving (``_early``).
+    with an NSR phase that ends once its held-out loss stops improving (``_early``), the fraction also from all the
+    states (``fraction_all``).
     """
     variants = {}
     for algo in ("nsr_vdn", "nsr_qmix"):
@@ -113,6 +114,8 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         variants[f"{algo}_fraction_imitation"] = (algo, {**fraction, "imitation_coef": 1.0})
         variants[f"{algo}_fraction_imitation_decay"] = (algo, {**fraction, "imitation_coef": "lin_1.0"})
         variants[f"{algo}_fraction_imitation_early"] = (algo, {**fraction, "imitation_coef": 1.0, "nsr_patience": 2})
+        from_all = {**fraction, "nsr_routed_fraction": "lin_1.0", "imitation_coef": 1.0, "nsr_patience": 2}
+        variants[f"{algo}_fraction_all_imitation_early"] = (algo, from_all)
     return variants
 
 

@@ -120,12 +120,13 @@ class NSRValueTransfer(RoutedTeam):
         team's actions by the end, also in the states the experts acted in). Needs
         :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
-    :param nsr_patience: ``None`` for the paper's fixed phase of ``nsr_steps``; otherwise the phase ends once it
-        has learned enough (an extension): every ``nsr_check_freq`` env steps the NSR networks are fitted further
-        (``nsr_kwargs``' fit, on from the last check) on the phase's finished episodes but every
-        ``HOLDOUT_EVERY``-th, and scored on those held out (``nsr/holdout_loss``); once that loss has not gone
-        below its best for ``nsr_patience`` checks in a row, the phase ends (``nsr_phase_end``, logged as
-        ``nsr/phase_steps``) and the networks get their final fit on every episode
+    :param nsr_patience: the NSR phase ends once it has learned enough (an extension, measured on the grid
+        worlds in ``BENCHMARKS.md``; ``None`` for the paper's fixed phase of ``nsr_steps``): every
+        ``nsr_check_freq`` env steps the NSR networks are fitted further (``nsr_kwargs``' fit, on from the last
+        check) on the phase's finished episodes but every ``HOLDOUT_EVERY``-th, and scored on those held out
+        (``nsr/holdout_loss``); once that loss has not gone below its best for ``nsr_patience`` checks in a row,
+        the phase ends (``nsr_phase_end``, logged as ``nsr/phase_steps``) and the networks get their final fit
+        on every episode
     :param nsr_check_freq: env steps between those checks
     :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau is set so that this fraction of the NSR phase's
         states would be routed (a quantile of the routing rule's D there) instead of by the two-class split: a
@@ -162,7 +163,7 @@ class NSRValueTransfer(RoutedTeam):
         n_step: int = 1,
         delta: float = 0.8,
         nsr_steps: int = 10_000,
-        nsr_patience: int | None = None,
+        nsr_patience: int | None = 2,
         nsr_check_freq: int = 1000,
         nsr_target: str = "bootstrapped",
         routing_rule: str = "joint",
