@@ -119,6 +119,9 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     return variants
 
 
+#: The NSR learners with an NSR phase that ends once its held-out loss stops improving.
+EARLY_NSR_PHASE = {f"{algo}_early": (algo, {"nsr_patience": 2}) for algo in ("nsr_vdn", "nsr_qmix")}
+
 SUITES: dict[str, tuple[Experiment, ...]] = {
     "paper": (
         Experiment("grid_map1", "Figure 7(a-b)", "GridWorldMap1-v0", 100_000, 1),
@@ -132,6 +135,9 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
     "handover": (
         Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10, handover_variants(7.0)),
         Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10, handover_variants(1.0)),
+        # The grid worlds' shipped NSR learners, whose phase ends early, with their teams alone evaluated too.
+        Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1, EARLY_NSR_PHASE),
+        Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1, EARLY_NSR_PHASE),
     ),
 }  # fmt: skip
 #: ``--budget small``: every run this long, with phases and learning starts to match.
