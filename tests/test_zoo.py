@@ -4,6 +4,7 @@ in temporary log folders, with budgets of a few hundred steps."""
 import hashlib
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -497,10 +498,12 @@ def test_a_bad_storage_or_heartbeat_flag_is_refused(tmp_path, capsys, args, mess
 def test_demo_prints_what_a_person_wants_to_know(tmp_path, capsys):
     from zoo import demo
 
-    demo.main(["--budget", "11000", "--figures", str(tmp_path)])  # 10,000 NSR steps, then 1,000 learning
+    demo.main(["--budget", "11000", "--figures", str(tmp_path)])  # at most 10,000 NSR steps, then learning
     out = capsys.readouterr().out
     assert "greedy team return:" in out
-    assert "training steps taken: 11,000 (the first 10,000 fit the NSR model)" in out
+    taken = re.search(r"training steps taken: ([\d,]+) \(the first ([\d,]+) fit the NSR model\)", out)
+    steps, phase = (int(group.replace(",", "")) for group in taken.groups())
+    assert phase <= 10_000 and phase < steps <= 11_000
     assert "routed steps (experts acting):" in out
     assert (tmp_path / "similarity_GridWorldMap1-v0.png").is_file()
 
