@@ -11,7 +11,8 @@ DVFT's pre-training, as in the paper. Every ``budget / 20`` steps the greedy tea
 the transfer learners play under their router, as they act. SB3's ``EvalCallback`` writes the curve to
 ``DIR/runs/<experiment>/<label>/seed_<k>/evaluations.npz`` as it goes, and ``result.json`` marks a finished
 run. The NSR learners' teams are also evaluated alone, router off, on the same episodes (``seed_<k>/team_alone/``):
-what a user who deploys the team without its experts gets. A rerun skips the finished runs, so a killed suite resumes where it stopped. At the end, or with
+what a user who deploys the team without its experts gets; ``seed_<k>/routing.npz`` holds their routed fraction and
+tau at every evaluation. A rerun skips the finished runs, so a killed suite resumes where it stopped. At the end, or with
 ``--report-only``, the command writes one figure per experiment and ``DIR/report.md``; each invocation
 records its wall time in ``DIR/invocations/`` as it goes. The report holds:
 
@@ -666,7 +667,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"unknown experiments {sorted(unknown)}; the suite has {[e.name for e in experiments]}")
         experiments = tuple(e for e in experiments if e.name in args.only)
     if args.labels and (unknown := set(args.labels) - {label for e in experiments for label in e.variants}):
-        parser.error(f"unknown labels {sorted(unknown)}; the experiments have {sorted({l for e in experiments for l in e.variants})}")
+        known = sorted({label for e in experiments for label in e.variants})
+        parser.error(f"unknown labels {sorted(unknown)}; the experiments have {known}")
     out = args.out or Path("benchmarks") / f"{args.suite}_{args.budget}"
     out.mkdir(parents=True, exist_ok=True)
     if not args.report_only:

@@ -1,5 +1,5 @@
-"""Callbacks of the zoo: evaluations of routed policies (the NSR transfer methods), of their team alone, and ones
-that feed an Optuna pruner."""
+"""Callbacks of the zoo: evaluations of routed policies (the NSR transfer methods), of their team alone, a log of
+their routing, and evaluations that feed an Optuna pruner."""
 
 from __future__ import annotations
 
