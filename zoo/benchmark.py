@@ -120,8 +120,13 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     return variants
 
 
-#: The NSR learners with an NSR phase that ends once its held-out loss stops improving.
-EARLY_NSR_PHASE = {f"{algo}_early": (algo, {"nsr_patience": 2}) for algo in ("nsr_vdn", "nsr_qmix")}
+#: The NSR learners with an NSR phase that ends once its held-out loss stops improving, without and with imitation
+#: on the routed steps (so that the team alone acts as its experts where they acted).
+EARLY_NSR_PHASE = {
+    f"{algo}_early{suffix}": (algo, {"nsr_patience": 2, **extra})
+    for algo in ("nsr_vdn", "nsr_qmix")
+    for suffix, extra in (("", {}), ("_imitation", {"imitation_coef": 1.0}))
+}
 
 SUITES: dict[str, tuple[Experiment, ...]] = {
     "paper": (
