@@ -193,6 +193,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "overrides": job.overrides, "steps": model.num_timesteps, "seconds": round(seconds, 1),
         "steps_per_second": round(model.num_timesteps / seconds, 1),
         "routed_fraction": getattr(model, "routed_fraction", None), "last_return": evaluation.last_mean_reward,
+        "nsr_phase_steps": getattr(model, "nsr_phase_steps", None),
     }  # fmt: skip
     if job.seed == 0 and job.env_id.startswith("GridWorld") and job.label == "nsr_qmix":
         model.save(run_dir / "model.zip")  # the similarity and trajectory figures read it
