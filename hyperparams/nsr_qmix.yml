@@ -66,6 +66,10 @@ GridWorldMap1-v0:
   # target the team learns to step back into a routed cell whose expert sends it back, forever
   # (BENCHMARKS.md, "Transfer on the grid world").
   nsr_bootstrap: executed
+  # DQfD's margin on the routed steps: without it the team alone (router off) never solves the map, since the
+  # router keeps its experts' cells from it; with it, it solves as the router does (BENCHMARKS.md, "Routing that
+  # hands control over", GridWorldMap1-v0).
+  imitation_coef: 1.0
 
 GridWorldMap2-v0:
   n_envs: 4

@@ -505,6 +505,7 @@ def test_demo_prints_what_a_person_wants_to_know(tmp_path, capsys):
     steps, phase = (int(group.replace(",", "")) for group in taken.groups())
     assert phase <= 10_000 and phase < steps <= 11_000
     assert "routed steps (experts acting):" in out
+    assert "the team alone (router off): return" in out
     assert (tmp_path / "similarity_GridWorldMap1-v0.png").is_file()
 
 

@@ -7,7 +7,7 @@ return model under the experts, then learns as QMIX while the router lets the ex
 team task looks like their own (the paper's Algorithm 2). Training stops as soon as the greedy team solves
 the task (both robots at their goals, no collision: team return 20), or at the budget. The end prints what a
 person wants to know: the greedy return, the steps it took (the NSR phase included), the fraction of routed
-steps, the greedy episode as text, a random team for comparison, and where the similarity picture (D per
+steps, the greedy episode as text, the team's return without its experts (router off), a random team for comparison, and where the similarity picture (D per
 cell for each robot, the paper's Figure 5a) was written.
 """
 
@@ -21,6 +21,7 @@ import torch as th
 from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 
 from sb3_nsr import team_task
+from wrappers.info_keys import TEAM
 from zoo.callbacks import RoutedEvalCallback
 from zoo.runs import shipped_run, team_returns
 
@@ -78,6 +79,9 @@ def main(argv: list[str] | None = None) -> None:
     if transfer:
         print(f"  routed steps (experts acting): {100 * model.routed_fraction:.0f}% of the agents' steps in training "
               f"after the NSR phase, {100 * routed:.0f}% of the greedy episode's steps")  # fmt: skip
+        eval_env.env_method("set_mode", TEAM)  # every action the team's: what it does without its experts
+        alone_return, alone_length, _, _ = play(model, eval_env)
+        print(f"  the team alone (router off): return {alone_return:.0f}, episode length {alone_length}")
         from zoo.similarity import write_similarity
 
         picture = write_similarity(model, ENV_ID, args.figures)
