@@ -114,12 +114,12 @@ def test_the_small_suite_on_a_local_ray_instance(tmp_path):
     assert benchmark.main([*argv, "--out", str(tmp_path / "local")]) == 0
     runs = {folder: sorted(p.relative_to(tmp_path / folder) for p in (tmp_path / folder / "runs").rglob("*") if p.is_file())
             for folder in ("ray", "local")}  # fmt: skip
-    assert runs["ray"] == runs["local"] and len(runs["ray"]) == 2 * (2 + 3)  # vdn: 2 files a seed; nsr_vdn: 3
+    assert runs["ray"] == runs["local"] and len(runs["ray"]) == 2 * (2 + 4)  # vdn: 2 files a seed; nsr_vdn: 4 (+ team alone, routing)
     for name in runs["ray"]:
         ray_file, local_file = tmp_path / "ray" / name, tmp_path / "local" / name
         if name.suffix == ".npz":
             ray_data, local_data = np.load(ray_file), np.load(local_file)
-            assert all(np.array_equal(ray_data[key], local_data[key]) for key in local_data.files), name
+            assert all(np.array_equal(ray_data[key], local_data[key], equal_nan=True) for key in local_data.files), name
         else:
             ray_result, local_result = json.loads(ray_file.read_text()), json.loads(local_file.read_text())
             for timing in ("seconds", "steps_per_second"):
