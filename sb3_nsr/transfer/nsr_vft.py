@@ -326,10 +326,11 @@ class NSRValueTransfer(RoutedTeam):
         """With ``nsr_patience``, every ``nsr_check_freq`` steps: fit on, score the held-out episodes, and end the
         phase (``nsr_phase_end``) once the score has not improved on its best for ``nsr_patience`` checks."""
         last = self.nsr_check_steps[-1] if self.nsr_check_steps else 0
-        held_out = list(range(HOLDOUT_EVERY - 1, self._nsr_collector.n_episodes, HOLDOUT_EVERY))
-        if self.num_timesteps - last < self.nsr_check_freq or not held_out:
+        n_episodes = self._nsr_collector.n_episodes
+        if self.num_timesteps - last < self.nsr_check_freq or n_episodes < HOLDOUT_EVERY:  # every env step: cheap
             return
-        kept = [i for i in range(self._nsr_collector.n_episodes) if i % HOLDOUT_EVERY != HOLDOUT_EVERY - 1]
+        held_out = range(HOLDOUT_EVERY - 1, n_episodes, HOLDOUT_EVERY)
+        kept = [i for i in range(n_episodes) if i % HOLDOUT_EVERY != HOLDOUT_EVERY - 1]
         seed = None if self.seed is None else self.seed + len(self.nsr_check_steps)
         self.nsr_model.fit(*self._nsr_collector.samples(kept), seed=seed, **self._nsr_fit_kwargs)
         loss = self.nsr_model.loss(*self._nsr_collector.samples(held_out))
