@@ -241,6 +241,29 @@ def test_the_journal_file_beats_and_a_silent_trial_is_failed_and_queued_again(tm
     storage.record_heartbeat(beating._trial_id)  # a last beat after the trial ended is harmless
 
 
+@pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning", "ignore:Heartbeat of storage")
+def test_a_database_trial_that_died_before_its_first_heartbeat_is_failed_and_queued_again(tmp_path):
+    """A worker killed after creating its trial but before its first beat (while its sampler chose): Optuna's
+    database storage never fails such a trial; the zoo's fails it once its start is older than the grace period."""
+    from optuna.storages import RDBStorage
+
+    from zoo.study_storage import HeartbeatRDBStorage, open_storage
+
+    storage, _ = open_storage(f"sqlite:///{tmp_path / 'study.db'}", tmp_path / "unused.journal", heartbeat_interval=1,
+                              grace_period=1, max_retry=1)  # fmt: skip
+    assert isinstance(storage, HeartbeatRDBStorage)
+    study = optuna.create_study(storage=storage)
+    beating, silent = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)}), study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    time.sleep(1.5)  # both started longer ago than the grace period; only one has beaten since
+    storage.record_heartbeat(beating._trial_id)
+    assert RDBStorage._get_stale_trial_ids(storage, study._study_id) == []  # Optuna's own rule: RUNNING for good
+    assert storage._get_stale_trial_ids(study._study_id) == [silent._trial_id]
+
+    optuna.storages.fail_stale_trials(study)
+    assert [t.state for t in study.trials] == [TrialState.RUNNING, TrialState.FAIL, TrialState.WAITING]
+    assert study.trials[2].params == study.trials[1].params and study.trials[2].system_attrs["failed_trial"] == 1
+
+
 def test_failed_and_nan_trials_are_pruned(tmp_path):
     """A registered algorithm (register_algo, no CLI change) whose sampler breaks trials in every way."""
 

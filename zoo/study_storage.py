@@ -15,7 +15,8 @@ Dead workers: every running trial writes a heartbeat every ``heartbeat_interval`
 heartbeat is older than ``grace_period`` belongs to a worker that died (SIGKILL, a lost machine): the next worker
 that starts a trial marks it failed and queues a copy of its parameters, which the next free worker runs
 (Optuna's ``RetryHeartbeatStaleTrialCallback``, at most ``max_retry`` times per trial). Optuna's database
-storage has heartbeats of its own; its journal storage has none, so :class:`HeartbeatJournalStorage` keeps them
+storage has heartbeats of its own, but never fails a trial that died before its first beat
+(:class:`HeartbeatRDBStorage` does); its journal storage has none, so :class:`HeartbeatJournalStorage` keeps them
 in the trials' system attributes, through the same hooks.
 """
 
@@ -23,11 +24,14 @@ from __future__ import annotations
 
 import time
 import warnings
+from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 from optuna.exceptions import ExperimentalWarning, UpdateFinishedTrialError
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages._heartbeat import BaseHeartbeat
+from optuna.storages._rdb import models
+from optuna.storages._rdb.storage import _create_scoped_session
 from optuna.storages.journal import JournalFileBackend
 from optuna.trial import TrialState
 
@@ -80,6 +84,29 @@ class HeartbeatJournalStorage(JournalStorage, BaseHeartbeat):
 
     def get_heartbeat_stale_trial_callback(self):
         return self.heartbeat_stale_trial_callback
+
+
+class HeartbeatRDBStorage(RDBStorage):
+    """
+    Optuna's database storage, whose stale trials also include the running ones that never beat. Optuna's own
+    skips a trial without a heartbeat, and a worker starts beating only once its sampler has chosen the trial's
+    parameters: a worker killed in between left its trial RUNNING for good. Such a trial is stale once its start
+    is older than the grace period, on the clock of the worker that looks: the workers' clocks must agree to well
+    within ``grace_period`` (Optuna stores the start in UTC, so their time zones need not).
+    """
+
+    def _get_stale_trial_ids(self, study_id: int) -> list[int]:
+        stale = super()._get_stale_trial_ids(study_id)
+        grace_period = 2 * self.heartbeat_interval if self.grace_period is None else self.grace_period
+        started_before = datetime.now(timezone.utc).replace(tzinfo=None) - timedelta(seconds=grace_period)
+        trials = models.TrialModel
+        with _create_scoped_session(self.scoped_session) as session:
+            never_beat = (
+                session.query(trials.trial_id)
+                .filter(trials.study_id == study_id, trials.state == TrialState.RUNNING, ~trials.heartbeats.any())
+                .filter(trials.__table__.c.datetime_start < started_before)  # naive UTC in every database
+            )
+            return stale + [trial_id for (trial_id,) in never_beat]
 
 
 def check_storage(storage: str | None) -> None:
@@ -136,16 +163,17 @@ def open_storage(storage: str | None, default_journal: Path, heartbeat_interval:
 
 
 def database(url: str, beats: dict, attempts: int = 5) -> RDBStorage:
-    """Optuna's database storage. Workers started together on an empty database all create its tables; the
+    """Optuna's database storage (:class:`HeartbeatRDBStorage` when trials beat). Workers started together on an empty database all create its tables; the
     ones that lose that race (a duplicate type or table) try again, and find the tables made."""
     from sqlalchemy.exc import IntegrityError, ProgrammingError
 
+    storage_class = HeartbeatRDBStorage if beats else RDBStorage
     for attempt in range(attempts - 1):
         try:
-            return RDBStorage(url, **beats)
+            return storage_class(url, **beats)
         except (IntegrityError, ProgrammingError):
             time.sleep(0.5 * (attempt + 1))
-    return RDBStorage(url, **beats)
+    return storage_class(url, **beats)
 
 
 def describe_url(url: str) -> str:
