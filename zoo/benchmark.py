@@ -101,9 +101,10 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     ``start_tau`` (where the shipped router hands nearly every step to the experts) to 0, without and with DQfD's
     imitation on the routed steps (``imitation_coef``); and tau from the NSR phase's own D, by the two-class
     split (``auto``) or by a routed fraction decaying from 90% of the phase's states to none, with imitation of a
-    constant weight or one decaying to none with it (``_decay``: by the end TD alone decides every action), and
-    with an NSR phase that ends once its held-out loss stops improving (``_early``), the fraction also from all the
-    states (``fraction_all``).
+    constant weight or one decaying to none with it (``_decay``: by the end TD alone decides every action), the
+    latter with the team's exploration decaying over the whole budget as the fraction does (``_explore``: the team
+    still explores when it takes the states over), and with an NSR phase that ends once its held-out loss stops
+    improving (``_early``), the fraction also from all the states (``fraction_all``).
     """
     variants = {}
     for algo in ("nsr_vdn", "nsr_qmix"):
@@ -113,7 +114,9 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         variants[f"{algo}_auto"] = (algo, {"nsr_tau": "auto"})
         fraction = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_0.9"}
         variants[f"{algo}_fraction_imitation"] = (algo, {**fraction, "imitation_coef": 1.0})
-        variants[f"{algo}_fraction_imitation_decay"] = (algo, {**fraction, "imitation_coef": "lin_1.0"})
+        decay = {**fraction, "imitation_coef": "lin_1.0"}
+        variants[f"{algo}_fraction_imitation_decay"] = (algo, decay)
+        variants[f"{algo}_fraction_imitation_decay_explore"] = (algo, {**decay, "exploration_fraction": 1.0})
         variants[f"{algo}_fraction_imitation_early"] = (algo, {**fraction, "imitation_coef": 1.0, "nsr_patience": 2})
         from_all = {**fraction, "nsr_routed_fraction": "lin_1.0", "imitation_coef": 1.0, "nsr_patience": 2}
         variants[f"{algo}_fraction_all_imitation_early"] = (algo, from_all)
