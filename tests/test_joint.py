@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
+
 # The modules behind simple_spread_v3 / simple_tag_v3 (mpe2 1.1) and their v4 (mpe2 1.2) alike.
 from mpe2.simple_spread import simple_spread
 from mpe2.simple_tag import simple_tag

@@ -17,8 +17,8 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr.envs import pacman_v0
-from sb3_nsr.envs.pacman_v0 import EAST, NORTH, SOUTH, STOP, WEST
 from sb3_nsr.envs.opponents import GreedyQPolicy
+from sb3_nsr.envs.pacman_v0 import EAST, NORTH, SOUTH, STOP, WEST
 from wrappers import SingleAgentEnv
 
 # maze1 (13 x 19): Pac-Man starts at (9, 9), ghost_0 at (7, 1), ghost_1 at (7, 17).

@@ -363,8 +363,8 @@ def jump_index(curves: Curves) -> int:
 
 def steps_to_threshold(curves: Curves, threshold: float) -> list[int | None]:
     """Per seed: the first evaluation step at which the return reaches ``threshold`` (None: never)."""
-    return [int(curves.timesteps[hits[0]]) if (hits := np.flatnonzero(seed >= threshold)).size else None
-            for seed in curves.returns]  # fmt: skip
+    first = transfer_metrics.first_reached(curves.timesteps, curves.returns, threshold)
+    return [None if np.isnan(step) else int(step) for step in first]
 
 
 def experiment_curves(out: Path, experiment: Experiment, team_alone: bool = False) -> dict[str, Curves]:

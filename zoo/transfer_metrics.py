@@ -54,11 +54,17 @@ PER_SEED = ("return at the jump point", "final return", "steps to threshold", "a
 PAIRED = ("jump start", "final return difference", "time ratio", "area ratio")
 
 
+def first_reached(timesteps: np.ndarray, returns: np.ndarray, threshold: float) -> np.ndarray:
+    """Per seed (a row of ``returns``), the first evaluation step at or above ``threshold``; NaN where it never got there."""
+    reached = returns >= threshold
+    return np.where(reached.any(axis=1), timesteps[np.argmax(reached, axis=1)], np.nan)
+
+
 def steps_to_reach(timesteps: np.ndarray, returns: np.ndarray, threshold: float) -> tuple[np.ndarray, bool]:
     """Per seed, the first evaluation step at or above ``threshold`` (never: the last step); and whether a seed never got there."""
-    reached = returns >= threshold
-    first = np.where(reached.any(axis=1), timesteps[np.argmax(reached, axis=1)], timesteps[-1])
-    return first.astype(np.float64), bool((~reached.any(axis=1)).any())
+    first = first_reached(timesteps, returns, threshold)
+    never = np.isnan(first)
+    return np.where(never, timesteps[-1], first), bool(never.any())
 
 
 def normalised_area(timesteps: np.ndarray, returns: np.ndarray, floor: float, best: float) -> np.ndarray:

@@ -14,14 +14,14 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
-from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.common.utils import is_vectorized_observation
 from torch import nn
 
 from sb3_nsr.common.flat_parameters import FlatParameters
 from sb3_nsr.common.numpy_networks import NumpyNetwork
-from sb3_nsr.common.torch_layers import SmallCNN, StackedMLP, stack_saved_mlps
+from sb3_nsr.common.torch_layers import StackedMLP, stack_saved_mlps
 
 
 def check_team_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
