@@ -848,6 +848,7 @@ def test_routed_fraction_threshold_and_routing_statistic_by_hand():
     assert routed_fraction_threshold(sorted_d, 0.3) == 3.0  # 3 of the 10 states have D <= 3
     assert routed_fraction_threshold(sorted_d, 0.25) == 3.0  # at least a quarter: 3 states
     assert routed_fraction_threshold(sorted_d, 1.0) == 10.0 and routed_fraction_threshold(sorted_d, 0.0) == 0.0
+    assert routed_fraction_threshold(sorted_d, 1.2) == 10.0  # above 1: all of them (lin_1.2 holds them all a while)
 
 
 def test_nsr_routed_fraction_sets_tau_from_the_nsr_phase_and_follows_its_schedule(tmp_path):

@@ -104,7 +104,8 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     constant weight or one decaying to none with it (``_decay``: by the end TD alone decides every action), the
     latter with the team's exploration decaying over the whole budget as the fraction does (``_explore``: the team
     still explores when it takes the states over), and with an NSR phase that ends once its held-out loss stops
-    improving (``_early``), the fraction also from all the states (``fraction_all``).
+    improving (``_early``), the fraction also from all the states (``fraction_all``) or held at all of them for
+    the first sixth of the budget before it decays (``fraction_held``, ``lin_1.2``: the jump start is read at 15%).
     """
     variants = {}
     for algo in ("nsr_vdn", "nsr_qmix"):
@@ -120,6 +121,7 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         variants[f"{algo}_fraction_imitation_early"] = (algo, {**fraction, "imitation_coef": 1.0, "nsr_patience": 2})
         from_all = {**fraction, "nsr_routed_fraction": "lin_1.0", "imitation_coef": 1.0, "nsr_patience": 2}
         variants[f"{algo}_fraction_all_imitation_early"] = (algo, from_all)
+        variants[f"{algo}_fraction_held_imitation_early"] = (algo, {**from_all, "nsr_routed_fraction": "lin_1.2"})
     return variants
 
 

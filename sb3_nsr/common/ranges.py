@@ -27,7 +27,7 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "delta": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "imitation_coef": (lambda v: v >= 0, "at least 0"),
     "expert_margin": (lambda v: v > 0, "positive"),
-    "nsr_routed_fraction": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "nsr_routed_fraction": (lambda v: v >= 0, "at least 0 (above 1 counts as 1)"),
     "nsr_steps": (lambda v: v >= 1, "at least 1"),
     "nsr_patience": (lambda v: v >= 1, "at least 1"),
     "nsr_check_freq": (lambda v: v >= 1, "at least 1"),

@@ -45,8 +45,9 @@ def routing_statistic(distances: np.ndarray, rule: str) -> np.ndarray:
 
 
 def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> float:
-    """The smallest tau under which ``fraction`` of ``sorted_distances`` lie (0 for none: D is positive)."""
-    count = math.ceil(fraction * len(sorted_distances))
+    """The smallest tau under which ``fraction`` of ``sorted_distances`` lie (0 for none: D is positive; a
+    fraction above 1 counts as 1, all of them)."""
+    count = math.ceil(min(fraction, 1.0) * len(sorted_distances))
     return float(sorted_distances[count - 1]) if count > 0 else 0.0
 
 
@@ -131,7 +132,8 @@ class NSRValueTransfer(RoutedTeam):
     :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau is set so that this fraction of the NSR phase's
         states would be routed (a quantile of the routing rule's D there) instead of by the two-class split: a
         number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
-        task
+        task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first sixth of
+        training and then hands them over linearly
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
