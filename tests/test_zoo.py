@@ -532,6 +532,26 @@ def test_demo_prints_what_a_person_wants_to_know(tmp_path, capsys):
     assert (tmp_path / "similarity_GridWorldMap1-v0.png").is_file()
 
 
+def test_steps_to_solve_of_the_team_alone_evaluates_it_with_its_router_off(monkeypatch):
+    from wrappers.info_keys import TEAM
+    from zoo import callbacks, steps_to_solve
+
+    modes = []
+    evaluate = callbacks.TeamAloneEvalCallback._on_step
+
+    def spy(self):
+        keep_going = evaluate(self)
+        if self.n_calls % self.eval_freq == 0:
+            modes.append(self.eval_env.get_attr("mode"))
+        return keep_going
+
+    monkeypatch.setattr(callbacks.TeamAloneEvalCallback, "_on_step", spy)
+    overrides = {"n_timesteps": 1500, "nsr_steps": 500, "nsr_patience": None, "learning_starts": 100}
+    row = steps_to_solve.run("GridWorldMap1-v0", "nsr_vdn", 0, overrides, team_alone=True)
+    assert row["evaluated"] == "team alone" and len(modes) == 1500 // 1000 and all(m == [TEAM] for m in modes)
+    assert steps_to_solve.evaluated("vdn", team_alone=True) == "as it acts"  # a plain learner is its team already
+
+
 def test_steps_to_solve_writes_and_resumes(tmp_path, capsys):
     from zoo import steps_to_solve
 

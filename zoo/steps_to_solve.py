@@ -2,13 +2,15 @@
 
     python -m zoo.steps_to_solve [--env GridWorldMap1-v0] [--algos vdn qmix nsr_vdn nsr_qmix] [--seeds 0 1 2]
                                  [--workers 2] [--out benchmarks/steps_to_solve_<env>] [-params k:v ...]
-                                 [--expert-dir DIR] [--gym-packages mymodule] [--layout map.txt]
+                                 [--team-alone] [--expert-dir DIR] [--gym-packages mymodule] [--layout map.txt]
 
 Every run uses its algorithm's shipped entry of ``hyperparams/<algo>.yml`` (``-params`` overrides, for all
 algorithms that accept them) and stops when one greedy episode reaches the return of a solved episode that the
 task declares (:func:`sb3_nsr.register_team_task`'s ``solved_return``; on a grid world both robots at their
 goals, no collision: 20); the grid worlds and the greedy policy are deterministic, so one episode decides. The
-transfer learners are evaluated as they act: the team under the router, with their experts and NSR networks.
+transfer learners are evaluated as they act: the team under the router, with their experts and NSR networks;
+with ``--team-alone`` the NSR learners' team is evaluated on its own instead (router off: what a user deploying
+it without the experts gets), and a run stops only once the team alone solves the task.
 Runs go in separate processes, ``--workers`` at a time; each finished run is appended to ``<out>.csv`` at
 once (a rerun skips the runs already there), and the end writes ``<out>.png`` and prints the table.
 """
@@ -24,20 +26,29 @@ from pathlib import Path
 
 import numpy as np
 
-FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds", "nsr_phase_steps"]
+FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds", "nsr_phase_steps", "evaluated"]
 
 
-def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple = ((), ())) -> dict:
+def evaluated(algo: str, team_alone: bool) -> str:
+    """What a run's evaluations see: the team alone (``--team-alone``, for a learner with a router to switch
+    off), or the learner as it acts."""
+    from zoo.registry import ALGOS
+
+    return "team alone" if team_alone and hasattr(ALGOS[algo].algo_class, "configure_router") else "as it acts"
+
+
+def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple = ((), ()), team_alone: bool = False) -> dict:
     """
     One learning run until solved or out of budget; returns its CSV row.
 
     :param task_modules: the ``--gym-packages`` and ``--layout`` to import first (a spawned worker knows no id)
+    :param team_alone: evaluate an NSR learner's team without its router (others are their team already)
     """
     import torch as th
     from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 
     from sb3_nsr import team_task
-    from zoo.callbacks import RoutedEvalCallback
+    from zoo.callbacks import RoutedEvalCallback, TeamAloneEvalCallback
     from zoo.runs import shipped_run
     from zoo.user_tasks import import_task_modules
 
@@ -47,8 +58,10 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
     shipped = shipped_run(algo, env_id, seed, overrides)
     model = shipped.model
     stop = StopTrainingOnRewardThreshold(reward_threshold=solved_return - 0.1)
-    evaluation = RoutedEvalCallback(shipped.make_eval_env(seed), callback_on_new_best=stop,
-                                    eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0)  # fmt: skip
+    seen = evaluated(algo, team_alone)
+    evaluation_class = TeamAloneEvalCallback if seen == "team alone" else RoutedEvalCallback
+    evaluation = evaluation_class(shipped.make_eval_env(seed), callback_on_new_best=stop,
+                                  eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0)  # fmt: skip
     start = time.perf_counter()
     model.learn(shipped.n_timesteps, callback=evaluation)
     routed = getattr(model, "routed_fraction", float("nan"))
@@ -56,6 +69,7 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
         "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= solved_return - 0.1,
         "steps": model.num_timesteps, "budget": shipped.n_timesteps, "routed_fraction": round(routed, 3),
         "seconds": round(time.perf_counter() - start, 1), "nsr_phase_steps": getattr(model, "nsr_phase_steps", ""),
+        "evaluated": seen,
     }  # fmt: skip
 
 
@@ -115,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="path without suffix (default benchmarks/steps_to_solve_<env>)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
+    parser.add_argument("--team-alone", action="store_true", help="stop when the NSR learners' team alone (router off) solves")
     parser.add_argument("--expert-dir", default=None, help="folder of the experts (default: the shipped sb3_nsr/pretrained)")
     add_task_arguments(parser)
     args = parser.parse_args(argv)
@@ -132,8 +147,10 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("benchmarks") / f"steps_to_solve_{args.env}"
     csv_path, png_path = Path(f"{out}.csv"), Path(f"{out}.png")
     csv_path.parent.mkdir(parents=True, exist_ok=True)
-    done = {(r["env"], r["algo"], int(r["seed"])) for r in read_rows(csv_path)}
-    jobs = [(args.env, a, s, args.hyperparams, task_modules) for s in args.seeds for a in args.algos if (args.env, a, s) not in done]
+    # Rows from before the column existed were evaluated as the learners act.
+    done = {(r["env"], r["algo"], int(r["seed"]), r.get("evaluated") or "as it acts") for r in read_rows(csv_path)}
+    jobs = [(args.env, a, s, args.hyperparams, task_modules, args.team_alone) for s in args.seeds for a in args.algos
+            if (args.env, a, s, evaluated(a, args.team_alone)) not in done]  # fmt: skip
     print(f"{len(jobs)} runs to go ({len(done)} already in {csv_path})", flush=True)
     context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
     with context.Pool(args.workers, maxtasksperchild=1) as pool:
@@ -142,9 +159,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
                   f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
 
-    rows = [r for r in read_rows(csv_path) if r["env"] == args.env]
+    rows = [r for r in read_rows(csv_path)
+            if r["env"] == args.env and (r.get("evaluated") or "as it acts") == evaluated(r["algo"], args.team_alone)]  # fmt: skip
     plot(rows, args.algos, png_path)
-    print("\n| algo | steps to solve, per seed | mean | solved |\n|---|---|---:|---:|")
+    solver = "the team alone" if args.team_alone else "as it acts"
+    print(f"\n| algo | steps to solve ({solver}), per seed | mean | solved |\n|---|---|---:|---:|")
     for algo in args.algos:
         mine = sorted((r for r in rows if r["algo"] == algo), key=lambda r: int(r["seed"]))
         steps = [int(r["steps"]) for r in mine]
