@@ -8,7 +8,8 @@
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
 # (env steps of the NSR phase, counted in n_timesteps), nsr_patience and nsr_check_freq (an extension: the phase ends once
 # its held-out loss stops improving, nsr_steps its cap; null: the paper's fixed phase), nsr_target, routing_rule,
-# imitation_coef (a number or lin_<x>).
+# imitation_coef (a number or lin_<x>; an extension, 1.0 in `default` and the grid ids', 0.0 the paper's, on
+# PredatorPrey-v0 and PacMan-v0).
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
 # and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
 # the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).
@@ -37,6 +38,10 @@ default:
   nsr_target: bootstrapped
   routing_rule: joint
   nsr_bootstrap: executed
+  # DQfD's margin on the routed steps: without it the team alone (router off) solved none of the three grid maps
+  # it was measured on (both maps and a map of a user's), since the router keeps its experts' cells from it; with
+  # it, it solved all three (BENCHMARKS.md, "Routing that hands control over").
+  imitation_coef: 1.0
 
 GridWorldMap1-v0:
   n_envs: 4
@@ -100,6 +105,10 @@ GridWorldMap2-v0:
   # target the team learns to step back into a routed cell whose expert sends it back, forever
   # (BENCHMARKS.md, "Transfer on the grid world").
   nsr_bootstrap: executed
+  # DQfD's margin on the routed steps: without it the team alone (router off) solved none of the three grid maps
+  # it was measured on (both maps and a map of a user's), since the router keeps its experts' cells from it; with
+  # it, it solved all three (BENCHMARKS.md, "Routing that hands control over").
+  imitation_coef: 1.0
 
 # Captures are rare under random actions: frequent target updates and a long exploration phase let the few
 # early captures reach the chase (BENCHMARKS.md, "VDN and QMIX learn").
@@ -127,6 +136,9 @@ PredatorPrey-v0:
   routing_rule: joint
   # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").
   nsr_bootstrap: greedy
+  # The paper's NSR-VFT, without the margin on the routed steps: every table of this id ran it (the variants
+  # with imitation are in BENCHMARKS.md, "Routing that hands control over").
+  imitation_coef: 0.0
 
 # vdn.yml has no PacMan-v0 entry: its default one.
 PacMan-v0:
@@ -153,3 +165,6 @@ PacMan-v0:
   routing_rule: joint
   # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").
   nsr_bootstrap: greedy
+  # The paper's NSR-VFT, without the margin on the routed steps: every table of this id ran it (the variants
+  # with imitation are in BENCHMARKS.md, "Routing that hands control over").
+  imitation_coef: 0.0

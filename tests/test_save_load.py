@@ -48,14 +48,12 @@ BUFFER_CASES = [
     *(pytest.param(model_class, {}, DictReplayBuffer, set(), id=model_class.__name__) for model_class in [VDN, QMIX]),
     *(pytest.param(model_class, {}, ExpertQDictReplayBuffer, {"expert_q_values"}, id=model_class.__name__)
       for model_class in DVFT_LEARNERS),
-    *(pytest.param(model_class, dict(nsr_bootstrap="greedy"), DictReplayBuffer, set(), id=f"{model_class.__name__}-greedy")
+    # The paper's NSR-VFT (greedy target, no imitation) needs nothing of the routing stored.
+    *(pytest.param(model_class, dict(nsr_bootstrap="greedy", imitation_coef=0.0), DictReplayBuffer, set(), id=f"{model_class.__name__}-paper")
       for model_class in NSR_LEARNERS),
     *(pytest.param(model_class, {}, RoutedDictReplayBuffer, {"routed", "next_routed", "next_expert_actions"}, id=model_class.__name__)
       for model_class in NSR_LEARNERS),
 ]  # fmt: skip
-
-
-
 
 
 def trained_model(model_class: type[ValueDecomposition], **overrides: Any) -> ValueDecomposition:

@@ -477,7 +477,7 @@ def test_nsr_vdn_buffer_stores_the_executed_action(nsr_tau, routed):
 
 def test_nsr_bootstrap_executed_values_the_next_state_by_the_routed_action():
     model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="executed",
-                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))
+                   imitation_coef=0.0, nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))  # TD alone
     model.learn(300)
     buffer = model.replay_buffer
     assert isinstance(buffer, RoutedDictReplayBuffer)

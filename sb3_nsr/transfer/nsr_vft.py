@@ -116,8 +116,9 @@ class NSRValueTransfer(RoutedTeam):
         (``BENCHMARKS.md``)
     :param imitation_coef: weight of DQfD's large-margin loss (:func:`large_margin_loss`) on the routed steps, an
         extension: the team learns to choose its experts' actions where they acted, so that when tau hands a state
-        to the team (a decaying ``nsr_tau`` schedule) its greedy action there is the expert's; 0 is the paper's
-        NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to 0, so that the TD loss alone decides the
+        to the team (a decaying ``nsr_tau`` schedule), or the team is deployed without its experts, its greedy
+        action there is the expert's (without it the team alone solved none of the grid maps measured,
+        ``BENCHMARKS.md``); 0 is the paper's NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to 0, so that the TD loss alone decides the
         team's actions by the end, also in the states the experts acted in). Needs
         :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
@@ -172,7 +173,7 @@ class NSRValueTransfer(RoutedTeam):
         nsr_kwargs: dict[str, Any] | None = None,
         nsr_reset_options: dict[str, Any] | None = None,
         nsr_bootstrap: str = "executed",
-        imitation_coef: float | Schedule = 0.0,
+        imitation_coef: float | Schedule = 1.0,
         expert_margin: float = 0.8,
         nsr_routed_fraction: float | Schedule | None = None,
         stats_window_size: int = 100,
