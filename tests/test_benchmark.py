@@ -149,6 +149,7 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
     assert results[0].is_file()
     logs = [json.loads(p.read_text()) for p in sorted((tmp_path / "invocations").glob("*.json"))]
     assert [log["finished_runs"] for log in logs] == [n_runs, 1]
+    assert logs[0]["code"] == benchmark.code_version()  # the commit its code came from
 
 
 @pytest.mark.parametrize("nsr_tau", ["lin_3.0", "auto"])

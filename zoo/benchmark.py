@@ -14,7 +14,7 @@ run. The NSR learners' teams are also evaluated alone, router off, on the same e
 what a user who deploys the team without its experts gets; ``seed_<k>/routing.npz`` holds their routed fraction and
 tau at every evaluation. A rerun skips the finished runs, so a killed suite resumes where it stopped. At the end, or with
 ``--report-only``, the command writes one figure per experiment and ``DIR/report.md``; each invocation
-records its wall time in ``DIR/invocations/`` as it goes. The report holds:
+records its wall time and the commit of its code in ``DIR/invocations/`` as it goes. The report holds:
 
 * steps to 90%: for each seed, the first evaluation whose return is 90% of the way from a random team's mean
   return to the best final return of the experiment (measured from the random team because the returns are
@@ -43,6 +43,7 @@ import json
 import multiprocessing
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -290,6 +291,22 @@ def ray_launcher(jobs: list[Job], workers: int, address: str | None = None) -> I
         ray.shutdown()
 
 
+def code_version() -> str:
+    """The commit of the checkout whose code the runs import, marked when its code has uncommitted changes (a run
+    belongs with the code it ran); the installed version outside a checkout."""
+    root = Path(__file__).resolve().parents[1]
+    git = ["git", "-C", str(root)]
+    try:
+        commit = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        changed = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no", "--", "sb3_nsr", "wrappers", "zoo",
+                                  "hyperparams"], capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        from importlib.metadata import version
+
+        return f"sb3-nsr {version('sb3-nsr')}"
+    return f"{commit} with uncommitted changes" if changed else commit
+
+
 def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local", address: str | None = None) -> None:
     """
     Run the unfinished jobs, ``workers`` at a time, reporting each as it ends.
@@ -304,7 +321,8 @@ def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local",
     if not todo:
         return
     invocation = {"date": time.strftime("%Y-%m-%d %H:%M"), "workers": workers, "launcher": launcher, "finished_runs": 0,
-                  "wall_s": 0.0, "machine": f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.python_version()}"}  # fmt: skip
+                  "wall_s": 0.0, "machine": f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.python_version()}",
+                  "code": code_version()}  # fmt: skip
     if address:
         invocation["address"] = address
     log.parent.mkdir(parents=True, exist_ok=True)
@@ -592,7 +610,8 @@ def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
         seconds = [r["seconds"] for r in results if r["experiment"] == experiment.name]
         lines.append(f"| {experiment.name} | {len(seconds)} | {sum(seconds) / 3600:.2f} |")
     wall = [json.loads(p.read_text()) for p in sorted(out.glob("invocations/*.json"))]
-    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min, {w['finished_runs']} runs, {launched_by(w)} ({w['date']})" for w in wall)
+    sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min, {w['finished_runs']} runs, {launched_by(w)} ({w['date']}"
+                         + (f", code {w['code']})" if "code" in w else ")") for w in wall)  # fmt: skip
     total = sum(r["seconds"] for r in results) / 3600
     lines += ["", f"{len(results)} runs, {total:.2f} process-hours of training; the invocations took "
               f"{sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all "
