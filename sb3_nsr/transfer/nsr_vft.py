@@ -118,9 +118,9 @@ class NSRValueTransfer(RoutedTeam):
         extension: the team learns to choose its experts' actions where they acted, so that when tau hands a state
         to the team (a decaying ``nsr_tau`` schedule), or the team is deployed without its experts, its greedy
         action there is the expert's (without it the team alone solved none of the grid maps measured,
-        ``BENCHMARKS.md``); 0 is the paper's NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to 0, so that the TD loss alone decides the
-        team's actions by the end, also in the states the experts acted in). Needs
-        :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
+        ``BENCHMARKS.md``); 0 is the paper's NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to 0, so
+        that the TD loss alone decides the team's actions by the end, also in the states the experts acted in).
+        Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
     :param nsr_patience: the NSR phase ends once it has learned enough (an extension, measured on the grid
         worlds in ``BENCHMARKS.md``; ``None`` for the paper's fixed phase of ``nsr_steps``): every
