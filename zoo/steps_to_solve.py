@@ -78,10 +78,11 @@ def _run_job(job: tuple) -> dict:
 
 
 def read_rows(path: Path) -> list[dict]:
+    """The CSV's rows; one written before the ``evaluated`` column existed was evaluated as its learner acts."""
     if not path.is_file():
         return []
     with open(path) as f:
-        return list(csv.DictReader(f))
+        return [{**row, "evaluated": row.get("evaluated") or "as it acts"} for row in csv.DictReader(f)]
 
 
 def append_row(path: Path, row: dict) -> None:
@@ -147,8 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("benchmarks") / f"steps_to_solve_{args.env}"
     csv_path, png_path = Path(f"{out}.csv"), Path(f"{out}.png")
     csv_path.parent.mkdir(parents=True, exist_ok=True)
-    # Rows from before the column existed were evaluated as the learners act.
-    done = {(r["env"], r["algo"], int(r["seed"]), r.get("evaluated") or "as it acts") for r in read_rows(csv_path)}
+    done = {(r["env"], r["algo"], int(r["seed"]), r["evaluated"]) for r in read_rows(csv_path)}
     jobs = [(args.env, a, s, args.hyperparams, task_modules, args.team_alone) for s in args.seeds for a in args.algos
             if (args.env, a, s, evaluated(a, args.team_alone)) not in done]  # fmt: skip
     print(f"{len(jobs)} runs to go ({len(done)} already in {csv_path})", flush=True)
@@ -159,8 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
                   f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
 
-    rows = [r for r in read_rows(csv_path)
-            if r["env"] == args.env and (r.get("evaluated") or "as it acts") == evaluated(r["algo"], args.team_alone)]  # fmt: skip
+    rows = [r for r in read_rows(csv_path) if r["env"] == args.env and r["evaluated"] == evaluated(r["algo"], args.team_alone)]
     plot(rows, args.algos, png_path)
     solver = "the team alone" if args.team_alone else "as it acts"
     print(f"\n| algo | steps to solve ({solver}), per seed | mean | solved |\n|---|---|---:|---:|")
