@@ -8,11 +8,13 @@
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps
 # (env steps of the NSR phase, counted in n_timesteps), nsr_patience and nsr_check_freq (an extension: the phase ends once
 # its held-out loss stops improving, nsr_steps its cap; null: the paper's fixed phase), nsr_target, routing_rule,
-# imitation_coef (a number or lin_<x>; an extension, 1.0 in `default` and the grid ids', 0.0 the paper's, on
-# PredatorPrey-v0 and PacMan-v0).
+# imitation_coef (a number or lin_<x>; an extension, 1.0 in `default`, the grid ids' and PredatorPrey-v0's, 0.0
+# the paper's, on PacMan-v0), nsr_routed_fraction (with nsr_tau auto: tau routes this fraction of the NSR phase's
+# states; a number or lin_<x>; PredatorPrey-v0's lin_1.2).
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
 # and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
-# the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).
+# PredatorPrey-v0's routed fraction too; the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on
+# PredatorPrey-v0 is in BENCHMARKS.md).
 
 default:
   n_envs: 4
@@ -124,20 +126,23 @@ PredatorPrey-v0:
   exploration_fraction: 0.5
   policy_kwargs: "dict(net_arch=[64, 64])"
   env_wrapper: sb3_nsr.transfer.expert_router
-  nsr_tau: 1.0
+  # tau from the NSR phase's own D, so that a routed fraction of its states, held at all of them for the first
+  # sixth of the budget, then decaying to none, is routed; DQfD's margin on the routed steps and the phase that
+  # ends early. With these the team alone, router off, ended at -20.0, 12 above the fixed tau 1.0's -32.1 under
+  # its router and 1.3 below its experts (-18.7), with the jump start and 6x plain QMIX's speed (BENCHMARKS.md,
+  # "Routing that hands control over", predator-prey: fraction_held_imitation_early, measured at 100,000 steps).
+  nsr_tau: auto
+  nsr_routed_fraction: lin_1.2
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
-  # The paper's fixed NSR phase: the early end is measured on the grid worlds only (BENCHMARKS.md,
-  # "An NSR phase that ends when it has learned enough"); these ids' benchmarks ran the fixed phase.
-  nsr_patience: null
+  nsr_patience: 2
+  nsr_check_freq: 1000
   nsr_target: bootstrapped
   routing_rule: joint
   # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").
   nsr_bootstrap: greedy
-  # The paper's NSR-VFT, without the margin on the routed steps: every table of this id ran it (the variants
-  # with imitation are in BENCHMARKS.md, "Routing that hands control over").
-  imitation_coef: 0.0
+  imitation_coef: 1.0
 
 # qmix.yml has no PacMan-v0 entry: its default one.
 PacMan-v0:

@@ -10,7 +10,7 @@ import pytest
 
 from zoo import benchmark
 from zoo.benchmark import Curves, Experiment
-from zoo.runs import team_returns
+from zoo.runs import shipped_run, team_returns
 
 
 def curves(returns: list[list[float]], algo: str, steps_per_second: float = 100.0) -> Curves:
@@ -86,12 +86,29 @@ def test_plan_seed_by_seed_with_filters_and_overrides(tmp_path):
     experiments = benchmark.SUITES["paper"][:1]
     jobs = benchmark.plan(experiments, 2, "full", tmp_path, params={"nsr_bootstrap": "executed"}, algos=["nsr_vdn", "qmix"])
     assert [(job.label, job.seed) for job in jobs] == [("nsr_vdn", 0), ("qmix", 0), ("nsr_vdn", 1), ("qmix", 1)]
-    assert jobs[0].overrides == {"nsr_bootstrap": "executed", "n_timesteps": experiments[0].n_timesteps}
+    assert jobs[0].overrides == {**benchmark.PAPER_NSR_VFT, "nsr_bootstrap": "executed", "n_timesteps": experiments[0].n_timesteps}
+    assert jobs[1].overrides == {"nsr_bootstrap": "executed", "n_timesteps": experiments[0].n_timesteps}
     assert jobs[0].run_dir == str(tmp_path / "runs" / experiments[0].name / "nsr_vdn" / "seed_0")
     tau = next(e for e in benchmark.SUITES["paper"] if e.name == "tau")
     small = benchmark.plan((tau,), 1, "small", tmp_path)
     assert {job.overrides["nsr_tau"] for job in small} == set(benchmark.PAPER_TAUS)
+    assert all(job.overrides["nsr_routed_fraction"] is None for job in small)
     assert all(job.overrides["n_timesteps"] == benchmark.SMALL_BUDGET["n_timesteps"] for job in small)
+
+
+def test_the_paper_suite_runs_the_papers_nsr_vft_whatever_the_yaml_ships(tmp_path):
+    """Predator-prey's entries route a fraction of the states with imitation; the paper suite's NSR labels are still
+    the paper's fixed tau 1 with no margin, and -params reach them above that base, under a label's own keys."""
+    experiments = tuple(e for e in benchmark.SUITES["paper"] if e.env_id == "PredatorPrey-v0")
+    jobs = benchmark.plan(experiments, 1, "full", tmp_path, params={"imitation_coef": 0.5, "nsr_tau": "lin_3.0"})
+    overrides = {(job.experiment, job.label): job.overrides for job in jobs}
+    paper = {**benchmark.PAPER_NSR_VFT, "imitation_coef": 0.5, "nsr_tau": "lin_3.0", "n_timesteps": 100_000}
+    assert overrides["predator_prey", "nsr_qmix"] == paper
+    assert overrides["tau", "nsr_vdn_tau5"] == {**paper, "nsr_tau": 5.0}
+    assert overrides["predator_prey", "qmix"] == {"imitation_coef": 0.5, "nsr_tau": "lin_3.0", "n_timesteps": 100_000}
+    assert benchmark.plan(experiments[:1], 1, "full", tmp_path, algos=["nsr_vdn"])[0].overrides["nsr_tau"] == 1.0
+    model = shipped_run("nsr_vdn", "PredatorPrey-v0", 0, overrides["tau", "nsr_vdn_tau5"]).model
+    assert model.nsr_routed_fraction is None and model.nsr_patience is None
 
 
 def test_reference_returns():
@@ -223,15 +240,17 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 22 and {job.algo for job in jobs} == {"nsr_qmix"}
-    assert overrides["grid_map2", "nsr_qmix_early"] == {"nsr_patience": 2, "n_timesteps": 200_000}
+    assert len(jobs) == 24 and {job.algo for job in jobs} == {"nsr_qmix"}
+    paper = benchmark.PAPER_NSR_VFT
+    assert overrides["grid_map2", "nsr_qmix_early"] == {**paper, "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
-    assert overrides["predator_prey", "nsr_qmix_lin7"] == {"nsr_tau": "lin_7.0", "n_timesteps": 100_000}
-    assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {"nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}
+    assert overrides["predator_prey", "nsr_qmix_lin7"] == {**paper, "nsr_tau": "lin_7.0", "n_timesteps": 100_000}
+    assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {**paper, "nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}
     assert overrides["pacman", "nsr_qmix_fraction_imitation"]["nsr_routed_fraction"] == "lin_0.9"
     assert overrides["pacman", "nsr_qmix_fraction_imitation_decay"]["imitation_coef"] == "lin_1.0"
     assert overrides["pacman", "nsr_qmix_fraction_imitation_decay_explore"]["exploration_fraction"] == 1.0
     assert overrides["predator_prey", "nsr_qmix_fraction_held_imitation_early"]["nsr_routed_fraction"] == "lin_1.2"
+    assert overrides["predator_prey", "nsr_qmix_fraction_held_briefly_imitation_early"]["nsr_routed_fraction"] == "lin_1.1"
     assert all(Path(job.run_dir).parent.name == job.label for job in jobs)
     early = benchmark.plan(benchmark.SUITES["handover"], 2, "full", tmp_path, labels=["nsr_vdn_fraction_imitation_early"])
     assert [(job.experiment, job.seed) for job in early] == [("predator_prey", 0), ("predator_prey", 1), ("pacman", 0), ("pacman", 1)]

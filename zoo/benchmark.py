@@ -24,9 +24,13 @@ records its wall time and the commit of its code in ``DIR/invocations/`` as it g
 * each baseline's steps divided by those of its transfer variants;
 * training steps per second, per run, and the suite's wall time.
 
-``-params`` overrides hyperparameters of every run that takes them (``nsr_bootstrap:executed`` reaches the
-NSR learners only); give such a variant its own ``--out``, and ``--threshold-from`` the main suite's folder:
-its best final returns then set the variant's thresholds, so that the steps to 90% compare across the folders.
+Every NSR run starts from the paper's NSR-VFT (:data:`PAPER_NSR_VFT`: a fixed tau and NSR phase, no imitation;
+tau 1 on predator-prey and Pac-Man, whose entries may ship a routed fraction instead), so that a label means
+what it measured whatever the yaml ships. ``-params`` go on top of that, and a label's own keys (the tau sweep's
+tau, a handover variant's) on top of those: ``-params`` overrides hyperparameters of every run that takes them
+(``nsr_bootstrap:executed`` reaches the NSR learners only); give such a variant its own ``--out``, and
+``--threshold-from`` the main suite's folder: its best final returns then set the variant's thresholds, so that
+the steps to 90% compare across the folders.
 
 ``--suite handover`` holds issue 18's ways for the router to hand control to the team (:func:`handover_variants`),
 on predator-prey and Pac-Man, read against the paper suite: ``--threshold-from benchmarks/paper_full`` makes that
@@ -63,6 +67,10 @@ BASELINE = {algo: family[0] for family in FAMILIES.values() for algo in family}
 #: The paper's thresholds (Figure 7(g-h)). Our predator-prey rewards are the paper's (-1 a step, +10 a capture),
 #: so they are used as they are.
 PAPER_TAUS = (2.0, 3.0, 5.0, 7.0)
+#: The paper's NSR-VFT: a fixed tau and NSR phase, no margin on the routed steps. Every NSR run of a suite starts
+#: from it (:attr:`Experiment.nsr_base`), ``-params`` and then its label's own keys on top, so that a label means
+#: what it measured whatever a yaml entry ships.
+PAPER_NSR_VFT = {"nsr_routed_fraction": None, "imitation_coef": 0.0, "nsr_patience": None}
 N_EVALUATIONS = 20
 FINAL_EVALUATIONS = 3
 #: The jump start is read at this fraction of the budget: just after the 10,000-step NSR / pre-training phase.
@@ -82,6 +90,8 @@ class Experiment:
     :param n_timesteps: the full budget of every run, transfer phases included
     :param n_eval_episodes: evaluation episodes at each point of the curve (1 on the deterministic grid worlds)
     :param variants: ``label -> (algo, overrides)``; by default every algorithm with its shipped hyperparameters
+    :param nsr_base: what the NSR runs' overrides start from: the paper's NSR-VFT, at the yaml entry's tau unless
+        it holds ``nsr_tau``
     """
 
     name: str
@@ -90,6 +100,7 @@ class Experiment:
     n_timesteps: int
     n_eval_episodes: int
     variants: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=lambda: {a: (a, {}) for a in ALL_ALGOS})
+    nsr_base: dict[str, Any] = field(default_factory=lambda: PAPER_NSR_VFT)
 
 
 def tau_label(algo: str, tau: float) -> str:
@@ -106,7 +117,8 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     latter with the team's exploration decaying over the whole budget as the fraction does (``_explore``: the team
     still explores when it takes the states over), and with an NSR phase that ends once its held-out loss stops
     improving (``_early``), the fraction also from all the states (``fraction_all``) or held at all of them for
-    the first sixth of the budget before it decays (``fraction_held``, ``lin_1.2``: the jump start is read at 15%).
+    the first sixth of the budget before it decays (``fraction_held``, ``lin_1.2``: the jump start is read at 15%),
+    or for the first eleventh (``fraction_held_briefly``, ``lin_1.1``: more of the budget for the team alone).
     """
     variants = {}
     for algo in ("nsr_vdn", "nsr_qmix"):
@@ -123,6 +135,7 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         from_all = {**fraction, "nsr_routed_fraction": "lin_1.0", "imitation_coef": 1.0, "nsr_patience": 2}
         variants[f"{algo}_fraction_all_imitation_early"] = (algo, from_all)
         variants[f"{algo}_fraction_held_imitation_early"] = (algo, {**from_all, "nsr_routed_fraction": "lin_1.2"})
+        variants[f"{algo}_fraction_held_briefly_imitation_early"] = (algo, {**from_all, "nsr_routed_fraction": "lin_1.1"})
     return variants
 
 
@@ -134,13 +147,16 @@ EARLY_NSR_PHASE = {
     for suffix, extra in (("", {}), ("_imitation", {"imitation_coef": 1.0}))
 }
 
+#: The paper's tau on predator-prey and Pac-Man, whose yaml entries ship the routed fraction instead.
+PAPER_TAU_1 = {**PAPER_NSR_VFT, "nsr_tau": 1.0}
+
 SUITES: dict[str, tuple[Experiment, ...]] = {
     "paper": (
         Experiment("grid_map1", "Figure 7(a-b)", "GridWorldMap1-v0", 100_000, 1),
-        Experiment("predator_prey", "Figure 7(e-f)", "PredatorPrey-v0", 100_000, 10),
+        Experiment("predator_prey", "Figure 7(e-f)", "PredatorPrey-v0", 100_000, 10, nsr_base=PAPER_TAU_1),
         Experiment("tau", "Figure 7(g-h)", "PredatorPrey-v0", 100_000, 10,
                    {tau_label(a, t): (a, {"nsr_tau": t}) for a in ("nsr_vdn", "nsr_qmix") for t in PAPER_TAUS}),
-        Experiment("pacman", "Figure 8", "PacMan-v0", 100_000, 10),
+        Experiment("pacman", "Figure 8", "PacMan-v0", 100_000, 10, nsr_base=PAPER_TAU_1),
         Experiment("grid_map2", "Figure 7(c-d)", "GridWorldMap2-v0", 200_000, 1),
     ),
     # Read against the paper suite's folder (--threshold-from): its learners are the baselines.
@@ -227,7 +243,8 @@ def plan(
                 if (algos and algo not in algos) or (labels and label not in labels):
                     continue
                 budget_overrides = SMALL_BUDGET if budget == "small" else {"n_timesteps": experiment.n_timesteps}
-                overrides = {**(params or {}), **variant, **budget_overrides}
+                base = experiment.nsr_base if algo.startswith("nsr_") else {}
+                overrides = {**base, **(params or {}), **variant, **budget_overrides}
                 run_dir = out / "runs" / experiment.name / label / f"seed_{seed}"
                 jobs.append(Job(experiment.name, label, algo, experiment.env_id, seed, overrides, n_episodes, str(run_dir),
                                 task_modules))  # fmt: skip

@@ -198,7 +198,8 @@ class NSRValueTransfer(RoutedTeam):
             check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
         if nsr_routed_fraction is not None:
             if nsr_tau != AUTO:
-                raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r}")
+                raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r} "
+                                 "(a fixed tau or a schedule needs nsr_routed_fraction=None)")
             check_ranges(nsr_routed_fraction=nsr_routed_fraction)
         imitates = callable(imitation_coef) or imitation_coef > 0
         if nsr_bootstrap == "executed" or imitates:
