@@ -532,6 +532,15 @@ def test_demo_prints_what_a_person_wants_to_know(tmp_path, capsys):
     assert (tmp_path / "similarity_GridWorldMap1-v0.png").is_file()
 
 
+def test_demo_with_a_budget_inside_the_nsr_phase_says_so(tmp_path, capsys):
+    from zoo import demo
+
+    demo.main(["--budget", "300", "--figures", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "training steps taken: 300, all in the NSR phase (at most 10,000 steps)" in out
+    assert "routed steps" not in out and "nan" not in out
+
+
 def test_steps_to_solve_of_the_team_alone_evaluates_it_with_its_router_off(monkeypatch):
     from wrappers.info_keys import TEAM
     from zoo import callbacks, steps_to_solve

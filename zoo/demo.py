@@ -75,8 +75,11 @@ def main(argv: list[str] | None = None) -> None:
     print(frames[0], "\n", frames[-1], sep="")
     verdict = "solved" if team_return == solved_return else "not solved"
     print(f"\n  greedy team return: {team_return:.0f} of {solved_return:.0f} ({verdict}), episode length {length}")
-    print(f"  training steps taken: {model.num_timesteps:,}" + (f" (the first {model.nsr_phase_steps:,} fit the NSR model)" if transfer else ""))
-    if transfer:
+    if transfer and not model.nsr_fitted:  # a budget inside the NSR phase: nothing routed or learned yet
+        print(f"  training steps taken: {model.num_timesteps:,}, all in the NSR phase (at most {model.nsr_steps:,} steps)")
+    else:
+        print(f"  training steps taken: {model.num_timesteps:,}" + (f" (the first {model.nsr_phase_steps:,} fit the NSR model)" if transfer else ""))
+    if transfer and model.nsr_fitted:
         print(f"  routed steps (experts acting): {100 * model.routed_fraction:.0f}% of the agents' steps in training "
               f"after the NSR phase, {100 * routed:.0f}% of the greedy episode's steps")  # fmt: skip
         eval_env.env_method("set_mode", TEAM)  # every action the team's: what it does without its experts
