@@ -29,7 +29,7 @@ from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
 from sb3_nsr.transfer import expert_router
 from zoo import hyperparams as hp
 from zoo import registry
-from zoo.callbacks import RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
+from zoo.callbacks import ExpertAgreementCallback, RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
 from zoo.exp_manager import ExperimentManager
 from zoo.train import get_parser
 
@@ -644,3 +644,36 @@ def test_the_routing_log_counts_each_interval_of_the_learning_phase(tmp_path):
     assert np.mean(fractions[2:]) == pytest.approx(model.routed_fraction)
     # tau as the last step read it: SB3 updates the progress before each step
     np.testing.assert_allclose(routing["nsr_tau"], 2.0 * (1 - (routing["timesteps"] - 1) / 600))
+
+
+def test_expert_agreement_counts_the_teams_own_actions_that_were_its_experts():
+    from types import SimpleNamespace
+
+    from wrappers.info_keys import EXPERT_Q_EXECUTED, EXPERT_VALUES, ROUTED
+
+    agreement = ExpertAgreementCallback()
+    agreement.model = SimpleNamespace(nsr_fitted=True)
+    agreement._on_training_start()
+    routed_and_done = {ROUTED: np.array([True, False, False]), EXPERT_Q_EXECUTED: np.array([1.0, 2.0, np.nan]),
+                       EXPERT_VALUES: np.array([1.0, 2.0, 3.0])}  # fmt: skip
+    own = {ROUTED: np.zeros(3, dtype=bool), EXPERT_Q_EXECUTED: np.array([0.5, 3.0, 1.0]), EXPERT_VALUES: np.array([1.0, 3.0, 1.0])}
+    agreement.locals = {"infos": [routed_and_done, own]}
+    agreement._on_step()
+    assert agreement.take() == (4, 3)  # the first env's agent 1, the second's three; all but one at the expert's max
+    assert agreement.take() == (0, 0)
+    agreement.model = SimpleNamespace(nsr_fitted=False)  # the NSR phase: the experts act, nothing is the team's
+    agreement._on_step()
+    assert agreement.take() == (0, 0)
+
+
+def test_expert_agreement_of_a_plain_learner_under_a_router_that_passes_its_actions(tmp_path):
+    from zoo import expert_agreement
+
+    argv = ["--env", "GridWorldMap1-v0", "--learner", "qmix", "-n", "400", "--out", str(tmp_path),
+            "-params", "n_envs:1", "learning_starts:50"]  # fmt: skip
+    assert expert_agreement.main(argv) == 0
+    rows = np.genfromtxt(tmp_path / "GridWorldMap1-v0" / "qmix" / "seed_0.csv", delimiter=",", names=True)
+    np.testing.assert_array_equal(rows["timesteps"], np.arange(20, 401, 20))
+    # Two robots a step, fewer only once one is on its goal; about one action in five is its expert's.
+    assert ((rows["own_actions"] <= 40) & (rows["own_actions"] > 0)).all() and rows["own_actions"].sum() > 600
+    assert 0.05 < rows["expert_agreement"].mean() < 0.6

@@ -45,7 +45,7 @@ def shipped_run(algo: str, env_id: str, seed: int, overrides: dict[str, Any] | N
 
     :param overrides: constructor arguments to replace; keys the algorithm does not take are left out, so one
         set of overrides can serve several algorithms (``nsr_steps`` means nothing to VDN); ``n_timesteps``
-        replaces the budget
+        replaces the budget, ``env_wrapper`` the entry's wrapper
     """
     algo_class = ALGOS[algo].algo_class
     settings, hyperparams = shipped_arguments(algo, algo_class, env_id)
@@ -53,10 +53,11 @@ def shipped_run(algo: str, env_id: str, seed: int, overrides: dict[str, Any] | N
     n_timesteps = int(overrides.pop("n_timesteps", settings["n_timesteps"]))
     accepted = inspect.signature(algo_class).parameters
     # Read as -params are (``lin_<x>`` a schedule, numbers from strings), and checked against the constructor.
-    taken = preprocess({key: value for key, value in overrides.items() if key in accepted}, algo_class, algo, "overrides")
-    taken.pop("env_wrapper")
+    taken = preprocess({key: value for key, value in overrides.items() if key in accepted or key == "env_wrapper"},
+                       algo_class, algo, "overrides")  # fmt: skip
+    wrapper = taken.pop("env_wrapper") if "env_wrapper" in overrides else settings.get("env_wrapper")
     hyperparams.update(taken)
-    wrapper, base_kwargs = settings.get("env_wrapper"), settings.get("env_kwargs") or {}
+    base_kwargs = settings.get("env_kwargs") or {}
 
     def make_env(n_envs: int, env_seed: int, **env_kwargs: Any) -> VecEnv:
         return make_vec_env(env_id, n_envs=n_envs, seed=env_seed, wrapper_class=wrapper,
