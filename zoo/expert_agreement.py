@@ -6,12 +6,13 @@ experts' level (issue 18, Pac-Man).
     python -m zoo.expert_agreement --env PacMan-v0 --learner nsr_qmix_fraction_imitation_decay --seed 0
 
 ``--learner`` is an algorithm (its shipped entry) or a label of ``zoo.benchmark``'s handover suite for that task
-(its overrides, as the suite runs it), trained for the suite's budget (``-n``; ``-params`` on top). Its envs run under the task's expert
-router (``sb3_nsr.transfer.expert_router``: for a plain learner it passes every action through and only reports
-what the experts would have done). Every ``budget / 20`` steps the greedy team plays the suite's evaluation
-episodes alone (router off), and a row goes to ``OUT/<env>/<learner>/seed_<k>.csv`` as it runs: the steps, the
-agents' actions in training that the team chose itself since the previous row, the fraction of them that were
-their expert's greedy action (:class:`zoo.callbacks.ExpertAgreementCallback`), and the team alone's mean return.
+(its overrides, as the suite runs it), trained for the suite's budget (or ``-n``; ``-params`` on top). Its envs
+run under the task's expert router (``sb3_nsr.transfer.expert_router``: for a plain learner it passes every
+action through and only reports what the experts would have done). Every ``budget / 20`` steps the greedy team
+plays the suite's evaluation episodes alone (router off), and a row goes to ``OUT/<env>/<learner>/seed_<k>.csv``
+as it runs: the steps, the agents' actions in training that the team chose itself since the previous row, the
+fraction of them that were their expert's greedy action (:class:`zoo.callbacks.ExpertAgreementCallback`), and
+the team alone's mean return.
 """
 
 from __future__ import annotations
