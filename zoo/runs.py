@@ -55,7 +55,8 @@ def shipped_run(algo: str, env_id: str, seed: int, overrides: dict[str, Any] | N
     # Read as -params are (``lin_<x>`` a schedule, numbers from strings), and checked against the constructor.
     taken = preprocess({key: value for key, value in overrides.items() if key in accepted or key == "env_wrapper"},
                        algo_class, algo, "overrides")  # fmt: skip
-    wrapper = taken.pop("env_wrapper") if "env_wrapper" in overrides else settings.get("env_wrapper")
+    wrapper_override = taken.pop("env_wrapper")  # preprocess always gives one, empty where none was asked for
+    wrapper = wrapper_override if "env_wrapper" in overrides else settings.get("env_wrapper")
     hyperparams.update(taken)
     base_kwargs = settings.get("env_kwargs") or {}
 
