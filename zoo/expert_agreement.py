@@ -24,7 +24,7 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from zoo.benchmark import N_EVALUATIONS, SUITES, plan
+from zoo.benchmark import N_EVALUATIONS, SUITES, Experiment, plan
 from zoo.callbacks import ExpertAgreementCallback, TeamAloneEvalCallback
 from zoo.registry import ALGOS
 from zoo.runs import shipped_run
@@ -53,12 +53,16 @@ class AgreementRows(BaseCallback):
         return True
 
 
+def handover_experiment(env_id: str) -> Experiment | None:
+    return next((e for e in SUITES["handover"] if e.env_id == env_id), None)
+
+
 def run(env_id: str, learner: str, seed: int, out: Path, n_timesteps: int | None = None, params: dict | None = None) -> Path:
     """Train one seed, writing its rows as it goes; the CSV's path."""
     import torch as th
 
     th.set_num_threads(1)
-    (experiment,) = (e for e in SUITES["handover"] if e.env_id == env_id)
+    experiment = handover_experiment(env_id)
     if learner in experiment.variants:
         (job,) = plan((experiment,), 1, "full", out, labels=[learner])
         algo, overrides = job.algo, job.overrides
@@ -86,11 +90,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-n", "--n-timesteps", type=int, default=None, help="the budget (default the suite's)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
     args = parser.parse_args(argv)
-    experiments = [e for e in SUITES["handover"] if e.env_id == args.env]
-    if not experiments:
+    experiment = handover_experiment(args.env)
+    if experiment is None:
         parser.error(f"no handover experiment on {args.env}; they are on {sorted({e.env_id for e in SUITES['handover']})}")
-    if args.learner not in experiments[0].variants and args.learner not in ALGOS:
-        parser.error(f"unknown learner {args.learner!r}: an algorithm or one of {sorted(experiments[0].variants)}")
+    if args.learner not in experiment.variants and args.learner not in ALGOS:
+        parser.error(f"unknown learner {args.learner!r}: an algorithm or one of {sorted(experiment.variants)}")
     print(run(args.env, args.learner, args.seed, args.out, args.n_timesteps, args.hyperparams))
     return 0
 
