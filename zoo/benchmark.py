@@ -119,9 +119,12 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     improving (``_early``), the fraction also from all the states (``fraction_all``) or held at all of them for
     the first sixth of the budget before it decays (``fraction_held``, ``lin_1.2``: the jump start is read at 15%),
     or for the first eleventh (``fraction_held_briefly``, ``lin_1.1``: more of the budget for the team alone).
+    Each learner's paper NSR-VFT at tau 1 (``nsr_vdn_tau1``) is there too: the paper suite's runs of it predate the
+    evaluation of the team alone.
     """
     variants = {}
     for algo in ("nsr_vdn", "nsr_qmix"):
+        variants[tau_label(algo, 1.0)] = (algo, {"nsr_tau": 1.0})
         decaying = {"nsr_tau": f"lin_{start_tau}"}
         variants[f"{algo}_lin{start_tau:g}"] = (algo, decaying)
         variants[f"{algo}_lin{start_tau:g}_imitation"] = (algo, {**decaying, "imitation_coef": 1.0})
