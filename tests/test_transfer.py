@@ -872,6 +872,28 @@ def test_nsr_routed_fraction_sets_tau_from_the_nsr_phase_and_follows_its_schedul
         NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_routed_fraction=0.5)
 
 
+
+def test_team_envs_run_without_the_router_after_the_nsr_phase(tmp_path):
+    model = NSRVDN("MlpPolicy", routed_vec_env(n_envs=3), nsr_tau=1e9, nsr_team_envs=1, nsr_steps=150, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
+    model.learn(60)
+    assert model.env.get_attr("mode") == ["experts"] * 3  # the NSR phase takes every env's episodes
+    model.learn(360, reset_num_timesteps=False)
+    assert model.env.get_attr("mode") == ["route", "route", "team"]
+    buffer = model.replay_buffer
+    routed = buffer.routed[: buffer.size()]
+    # tau is huge: the routed envs hand every step to the experts, the last env none.
+    assert routed[:, :2].all() and not routed[:, 2].any()
+    assert (buffer.actions[: buffer.size(), :2] == GREEDY).all()
+    assert len({tuple(a) for a in buffer.actions[: buffer.size(), 2]}) > 1  # the team's own, exploring, actions
+    assert model.routed_fraction == pytest.approx(2 / 3)
+    model.save(tmp_path / "model.zip")
+    loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env(n_envs=3))
+    loaded.learn(3, reset_num_timesteps=False)
+    assert loaded.nsr_team_envs == 1 and loaded.env.get_attr("mode") == ["route", "route", "team"]
+    with pytest.raises(ValueError, match="at least one of the 3 envs routed"):
+        NSRVDN("MlpPolicy", routed_vec_env(n_envs=3), nsr_team_envs=3)
+
 # ------------------------------------------------------------------------------------------- imitation on routed steps
 def test_large_margin_loss_by_hand():
     from sb3_nsr.transfer.nsr_vft import large_margin_loss

@@ -23,7 +23,7 @@ from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
 from wrappers import info_keys as keys
-from wrappers.info_keys import EXPERTS, ROUTE, RULES
+from wrappers.info_keys import EXPERTS, ROUTE, RULES, TEAM
 
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
@@ -135,6 +135,10 @@ class NSRValueTransfer(RoutedTeam):
         number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
         task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first sixth of
         training and then hands them over linearly
+    :param nsr_team_envs: of the training envs, this many (the last ones) run without the router after the NSR
+        phase, an extension: there the team acts, and explores, as its plain learner does, beside the routed
+        envs, so that it learns the values of its own actions in the states the experts take over elsewhere; 0
+        (the paper's) routes every env. The routed fraction counts their steps as the team's
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
@@ -176,6 +180,7 @@ class NSRValueTransfer(RoutedTeam):
         imitation_coef: float | Schedule = 1.0,
         expert_margin: float = 0.8,
         nsr_routed_fraction: float | Schedule | None = None,
+        nsr_team_envs: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -210,6 +215,7 @@ class NSRValueTransfer(RoutedTeam):
         self.imitation_coef = imitation_coef
         self.expert_margin = expert_margin
         self.nsr_routed_fraction = nsr_routed_fraction
+        self.nsr_team_envs = nsr_team_envs
         #: with nsr_routed_fraction: the routing rule's D on the NSR phase's states, sorted (saved with the model)
         self.nsr_phase_distances: np.ndarray | None = None
         self.nsr_bootstrap = nsr_bootstrap
@@ -265,6 +271,8 @@ class NSRValueTransfer(RoutedTeam):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        if not 0 <= self.nsr_team_envs < self.n_envs:
+            raise ValueError(f"nsr_team_envs must leave at least one of the {self.n_envs} envs routed, got {self.nsr_team_envs}")
         fit_keys = ("n_epochs", "batch_size", "learning_rate")
         # The NSR networks read views the way the team's agent networks read observations.
         extractor = self.policy_kwargs.get("features_extractor_class") or self.policy_class.default_features_extractor_class
@@ -356,6 +364,8 @@ class NSRValueTransfer(RoutedTeam):
                 self._fit_nsr()
             self.configure_router(self.env)
         super()._enter_phase(phase)
+        if phase == "learn" and self.nsr_team_envs:
+            self.env.env_method("set_mode", TEAM, indices=range(self.n_envs - self.nsr_team_envs, self.n_envs))
 
     def _nsr_phase_reset_options(self) -> dict[str, Any]:
         if self.nsr_reset_options is not None:
