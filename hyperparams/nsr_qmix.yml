@@ -10,11 +10,12 @@
 # its held-out loss stops improving, nsr_steps its cap; null: the paper's fixed phase), nsr_target, routing_rule,
 # imitation_coef (a number or lin_<x>; an extension, 1.0 in `default`, the grid ids' and PredatorPrey-v0's, 0.0
 # the paper's, on PacMan-v0), nsr_routed_fraction (with nsr_tau auto: tau routes this fraction of the NSR phase's
-# states; a number or lin_<x>; PredatorPrey-v0's lin_1.2).
+# states; a number or lin_<x>; PredatorPrey-v0's and PacMan-v0's lin_1.2), nsr_team_envs (an extension: that many
+# training envs run by the team alone after the NSR phase; 0 routes all, PacMan-v0's 2).
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
 # and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
-# PredatorPrey-v0's routed fraction too; the other ids' nsr_tau is the untuned 1.0 (the paper's tau sweep on
-# PredatorPrey-v0 is in BENCHMARKS.md).
+# PredatorPrey-v0's and PacMan-v0's routed fractions too; the other ids' nsr_tau is the untuned 1.0 (the paper's
+# tau sweep on PredatorPrey-v0 is in BENCHMARKS.md).
 
 default:
   n_envs: 4
@@ -158,17 +159,22 @@ PacMan-v0:
   exploration_fraction: 0.3
   policy_kwargs: "dict(net_arch=[64, 64])"
   env_wrapper: sb3_nsr.transfer.expert_router
-  nsr_tau: 1.0
+  # tau from the NSR phase's own D, held at all of its states for the first sixth of the budget, then decaying
+  # to none; the phase that ends early; after it, two of the four training envs run by the team alone
+  # (nsr_team_envs), and no margin on the routed steps, so that the team learns past its experts instead of
+  # becoming them. With these the team alone, router off, ended at -8.6 +- 1.4 (plain QMIX -10.3), with the jump start
+  # (BENCHMARKS.md, "Routing that hands control over", Pac-Man: fraction_held_team_envs_early, measured at
+  # 100,000 steps; with imitation the team stayed at its experts' level, -30).
+  nsr_tau: auto
+  nsr_routed_fraction: lin_1.2
+  nsr_team_envs: 2
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
-  # The paper's fixed NSR phase: the early end is measured on the grid worlds only (BENCHMARKS.md,
-  # "An NSR phase that ends when it has learned enough"); these ids' benchmarks ran the fixed phase.
-  nsr_patience: null
+  nsr_patience: 2
+  nsr_check_freq: 1000
   nsr_target: bootstrapped
   routing_rule: joint
   # The paper's greedy target: "executed" measured no better here (BENCHMARKS.md, "nsr_bootstrap: executed on predator-prey and Pac-Man").
   nsr_bootstrap: greedy
-  # The paper's NSR-VFT, without the margin on the routed steps: every table of this id ran it (the variants
-  # with imitation are in BENCHMARKS.md, "Routing that hands control over").
   imitation_coef: 0.0

@@ -194,14 +194,17 @@ def test_the_classes_defaults_are_the_yaml_default_entries(algo):
     assert policy_kwargs == {"net_arch": [64, 64]}  # the team policies' default net_arch
 
 
+@pytest.mark.parametrize("env_id", ["PredatorPrey-v0", "PacMan-v0"])
 @pytest.mark.parametrize("algo", ["nsr_vdn", "nsr_qmix"])
-def test_a_study_of_tau_turns_off_the_routed_fraction_of_the_entry(algo):
-    """PredatorPrey-v0's entry sets tau from a routed fraction; a sampled tau is the paper's fixed one, so a study of
-    tau and N on that id builds its models instead of refusing every trial."""
-    shipped = shipped_run(algo, "PredatorPrey-v0", 0)
+def test_a_study_of_tau_turns_off_the_routed_fraction_of_the_entry(algo, env_id):
+    """PredatorPrey-v0's and PacMan-v0's entries set tau from a routed fraction (Pac-Man's with training envs of the
+    team's own); a sampled tau is the paper's fixed one, so a study of tau and N on those ids builds its models
+    instead of refusing every trial."""
+    shipped = shipped_run(algo, env_id, 0)
     assert shipped.model.nsr_tau == "auto" and shipped.model.nsr_routed_fraction(0.9) == pytest.approx(1.08)
+    assert shipped.model.nsr_team_envs == (2 if env_id == "PacMan-v0" else 0)
     with pytest.raises(ValueError, match="needs nsr_routed_fraction=None"):
-        shipped_run(algo, "PredatorPrey-v0", 0, {"nsr_tau": 2.0})
+        shipped_run(algo, env_id, 0, {"nsr_tau": 2.0})
     sampled = ALGOS[algo].sampler(optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask())
-    model = shipped_run(algo, "PredatorPrey-v0", 0, {**sampled, "buffer_size": 1_000}).model
+    model = shipped_run(algo, env_id, 0, {**sampled, "buffer_size": 1_000}).model
     assert model.nsr_tau == sampled["nsr_tau"] and model.nsr_routed_fraction is None
