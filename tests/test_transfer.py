@@ -872,7 +872,6 @@ def test_nsr_routed_fraction_sets_tau_from_the_nsr_phase_and_follows_its_schedul
         NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_routed_fraction=0.5)
 
 
-
 def test_team_envs_run_without_the_router_after_the_nsr_phase(tmp_path):
     model = NSRVDN("MlpPolicy", routed_vec_env(n_envs=3), nsr_tau=1e9, nsr_team_envs=1, nsr_steps=150, seed=0,
                    nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
@@ -893,6 +892,7 @@ def test_team_envs_run_without_the_router_after_the_nsr_phase(tmp_path):
     assert loaded.nsr_team_envs == 1 and loaded.env.get_attr("mode") == ["route", "route", "team"]
     with pytest.raises(ValueError, match="at least one of the 3 envs routed"):
         NSRVDN("MlpPolicy", routed_vec_env(n_envs=3), nsr_team_envs=3)
+
 
 # ------------------------------------------------------------------------------------------- imitation on routed steps
 def test_large_margin_loss_by_hand():

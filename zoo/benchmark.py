@@ -573,8 +573,10 @@ def plot_experiment(
     # Each curve in its algorithm's family's panel: the six learners, the tau sweep's and any other variant.
     panels = {name: [lab for lab, c in curves.items() if c.results[0]["algo"] in family] for name, family in FAMILIES.items()}
     crowded = max(len(labels) for labels in panels.values()) > 4  # a variant suite: the legends go below the panels
-    fig, axes = plt.subplots(1, 2, figsize=(11, 6.0 if crowded else 3.8), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
     for ax, (name, labels) in zip(axes, panels.items()):
+        if crowded:  # more curves than the default cycle has colours
+            ax.set_prop_cycle(color=plt.cm.tab20.colors)
         for label in labels:
             c = curves[label]
             std = c.returns.std(axis=0)
@@ -594,14 +596,15 @@ def plot_experiment(
         ax.set_title(f"{experiment.env_id}: {name} family")
         ax.set_xlabel("env steps (transfer phases included)")
         if crowded:
-            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2))
         else:
             ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("greedy team return per episode")
-    fig.suptitle(f"{experiment.figure} on our tasks: mean and one std over seeds", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.suptitle(f"{experiment.figure} on our tasks: mean and one std over seeds", fontsize=10, y=1.0 if crowded else 0.98)
+    if not crowded:  # tight_layout would shrink the panels to fit legends below them; the tight bbox takes those in
+        fig.tight_layout()
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
