@@ -240,7 +240,7 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 28 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert len(jobs) == 32 and {job.algo for job in jobs} == {"nsr_qmix"}
     paper = benchmark.PAPER_NSR_VFT
     assert overrides["grid_map2", "nsr_qmix_early"] == {**paper, "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
@@ -254,6 +254,10 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     assert overrides["predator_prey", "nsr_qmix_fraction_held_briefly_imitation_early"]["nsr_routed_fraction"] == "lin_1.1"
     assert overrides["pacman", "nsr_qmix_fraction_held_team_envs_early"] == {
         **paper, "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_envs": 2, "n_timesteps": 100_000}
+    held = overrides["pacman", "nsr_qmix_fraction_held_early"]
+    assert held["nsr_routed_fraction"] == "lin_1.2" and held["imitation_coef"] == 0.0 and "nsr_team_envs" not in held
+    with_imitation = overrides["predator_prey", "nsr_qmix_fraction_held_team_envs_imitation_early"]
+    assert with_imitation["nsr_team_envs"] == 2 and with_imitation["imitation_coef"] == 1.0
     assert all(Path(job.run_dir).parent.name == job.label for job in jobs)
     early = benchmark.plan(benchmark.SUITES["handover"], 2, "full", tmp_path, labels=["nsr_vdn_fraction_imitation_early"])
     assert [(job.experiment, job.seed) for job in early] == [("predator_prey", 0), ("predator_prey", 1), ("pacman", 0), ("pacman", 1)]

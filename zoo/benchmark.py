@@ -120,7 +120,9 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
     the first sixth of the budget before it decays (``fraction_held``, ``lin_1.2``: the jump start is read at 15%),
     or for the first eleventh (``fraction_held_briefly``, ``lin_1.1``: more of the budget for the team alone);
     and the held fraction with half the training envs run by the team alone and no imitation (``team_envs``: the
-    team explores as its plain learner does beside the routed envs, instead of learning to be its experts).
+    team explores as its plain learner does beside the routed envs, instead of learning to be its experts), with
+    imitation on the routed envs too (``team_envs_imitation``), or with neither (``fraction_held_early``: the
+    control that tells the team envs' part from the held fraction's).
     Each learner's paper NSR-VFT at tau 1 (``nsr_vdn_tau1``) is there too: the paper suite's runs of it predate the
     evaluation of the team alone.
     """
@@ -142,7 +144,9 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         variants[f"{algo}_fraction_held_imitation_early"] = (algo, {**from_all, "nsr_routed_fraction": "lin_1.2"})
         variants[f"{algo}_fraction_held_briefly_imitation_early"] = (algo, {**from_all, "nsr_routed_fraction": "lin_1.1"})
         held = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2}
+        variants[f"{algo}_fraction_held_early"] = (algo, held)
         variants[f"{algo}_fraction_held_team_envs_early"] = (algo, {**held, "nsr_team_envs": 2})
+        variants[f"{algo}_fraction_held_team_envs_imitation_early"] = (algo, {**held, "nsr_team_envs": 2, "imitation_coef": 1.0})
     return variants
 
 
