@@ -97,8 +97,9 @@ def test_plan_seed_by_seed_with_filters_and_overrides(tmp_path):
 
 
 def test_the_paper_suite_runs_the_papers_nsr_vft_whatever_the_yaml_ships(tmp_path):
-    """Predator-prey's entries route a fraction of the states with imitation; the paper suite's NSR labels are still
-    the paper's fixed tau 1 with no margin, and -params reach them above that base, under a label's own keys."""
+    """Predator-prey's entries route a fraction of the states with imitation and give the team envs of its own; the
+    paper suite's NSR labels are still the paper's fixed tau 1 with no margin and every env routed, and -params
+    reach them above that base, under a label's own keys."""
     experiments = tuple(e for e in benchmark.SUITES["paper"] if e.env_id == "PredatorPrey-v0")
     jobs = benchmark.plan(experiments, 1, "full", tmp_path, params={"imitation_coef": 0.5, "nsr_tau": "lin_3.0"})
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
@@ -108,7 +109,7 @@ def test_the_paper_suite_runs_the_papers_nsr_vft_whatever_the_yaml_ships(tmp_pat
     assert overrides["predator_prey", "qmix"] == {"imitation_coef": 0.5, "nsr_tau": "lin_3.0", "n_timesteps": 100_000}
     assert benchmark.plan(experiments[:1], 1, "full", tmp_path, algos=["nsr_vdn"])[0].overrides["nsr_tau"] == 1.0
     model = shipped_run("nsr_vdn", "PredatorPrey-v0", 0, overrides["tau", "nsr_vdn_tau5"]).model
-    assert model.nsr_routed_fraction is None and model.nsr_patience is None
+    assert model.nsr_routed_fraction is None and model.nsr_patience is None and model.nsr_team_envs == 0
 
 
 def test_reference_returns():
@@ -255,7 +256,7 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     assert overrides["pacman", "nsr_qmix_fraction_held_team_envs_early"] == {
         **paper, "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_envs": 2, "n_timesteps": 100_000}
     held = overrides["pacman", "nsr_qmix_fraction_held_early"]
-    assert held["nsr_routed_fraction"] == "lin_1.2" and held["imitation_coef"] == 0.0 and "nsr_team_envs" not in held
+    assert held["nsr_routed_fraction"] == "lin_1.2" and held["imitation_coef"] == 0.0 and held["nsr_team_envs"] == 0
     with_imitation = overrides["predator_prey", "nsr_qmix_fraction_held_team_envs_imitation_early"]
     assert with_imitation["nsr_team_envs"] == 2 and with_imitation["imitation_coef"] == 1.0
     assert all(Path(job.run_dir).parent.name == job.label for job in jobs)

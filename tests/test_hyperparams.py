@@ -197,12 +197,13 @@ def test_the_classes_defaults_are_the_yaml_default_entries(algo):
 @pytest.mark.parametrize("env_id", ["PredatorPrey-v0", "PacMan-v0"])
 @pytest.mark.parametrize("algo", ["nsr_vdn", "nsr_qmix"])
 def test_a_study_of_tau_turns_off_the_routed_fraction_of_the_entry(algo, env_id):
-    """PredatorPrey-v0's and PacMan-v0's entries set tau from a routed fraction (Pac-Man's with training envs of the
-    team's own); a sampled tau is the paper's fixed one, so a study of tau and N on those ids builds its models
-    instead of refusing every trial."""
+    """PredatorPrey-v0's and PacMan-v0's entries set tau from a routed fraction, with training envs of the team's
+    own; a sampled tau is the paper's fixed one, so a study of tau and N on those ids builds its models instead of
+    refusing every trial."""
     shipped = shipped_run(algo, env_id, 0)
     assert shipped.model.nsr_tau == "auto" and shipped.model.nsr_routed_fraction(0.9) == pytest.approx(1.08)
-    assert shipped.model.nsr_team_envs == (2 if env_id == "PacMan-v0" else 0)
+    assert shipped.model.nsr_team_envs == 2
+    assert shipped.model.imitation_coef == (0.0 if env_id == "PacMan-v0" else 1.0)
     with pytest.raises(ValueError, match="needs nsr_routed_fraction=None"):
         shipped_run(algo, env_id, 0, {"nsr_tau": 2.0})
     sampled = ALGOS[algo].sampler(optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask())
