@@ -25,8 +25,8 @@ records its wall time and the commit of its code in ``DIR/invocations/`` as it g
 * training steps per second, per run, and the suite's wall time.
 
 Every NSR run starts from the paper's NSR-VFT (:data:`PAPER_NSR_VFT`: a fixed tau and NSR phase, no imitation,
-every training env routed; tau 1 on predator-prey and Pac-Man, whose entries may ship a routed fraction instead), so that a label means
-what it measured whatever the yaml ships. ``-params`` go on top of that, and a label's own keys (the tau sweep's
+every training env routed; tau 1 on predator-prey and Pac-Man, whose entries may ship a routed fraction instead),
+so that a label means what it measured whatever the yaml ships. ``-params`` go on top of that, and a label's own keys (the tau sweep's
 tau, a handover variant's) on top of those: ``-params`` overrides hyperparameters of every run that takes them
 (``nsr_bootstrap:executed`` reaches the NSR learners only); give such a variant its own ``--out``, and
 ``--threshold-from`` the main suite's folder: its best final returns then set the variant's thresholds, so that
@@ -67,9 +67,9 @@ BASELINE = {algo: family[0] for family in FAMILIES.values() for algo in family}
 #: The paper's thresholds (Figure 7(g-h)). Our predator-prey rewards are the paper's (-1 a step, +10 a capture),
 #: so they are used as they are.
 PAPER_TAUS = (2.0, 3.0, 5.0, 7.0)
-#: The paper's NSR-VFT: a fixed tau and NSR phase, no margin on the routed steps. Every NSR run of a suite starts
-#: from it (:attr:`Experiment.nsr_base`), ``-params`` and then its label's own keys on top, so that a label means
-#: what it measured whatever a yaml entry ships.
+#: The paper's NSR-VFT: a fixed tau and NSR phase, no margin on the routed steps, every env routed. Every NSR run
+#: of a suite starts from it (:attr:`Experiment.nsr_base`), ``-params`` and then its label's own keys on top, so
+#: that a label means what it measured whatever a yaml entry ships.
 PAPER_NSR_VFT = {"nsr_routed_fraction": None, "imitation_coef": 0.0, "nsr_patience": None, "nsr_team_envs": 0}
 N_EVALUATIONS = 20
 FINAL_EVALUATIONS = 3
