@@ -342,6 +342,22 @@ def test_transfer_train_log_layout(transfer_log, algo):
         assert model.pretrain_steps == 200 and model.alpha == 0.5 and model.pretrain_epsilon == 0.1
 
 
+@pytest.mark.parametrize("nsr_tau", ["lin_3.0", "auto"])
+def test_a_tau_schedule_or_auto_through_train(tmp_path, nsr_tau):
+    from zoo.train import main
+
+    argv = ["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-f", tmp_path, "-n", 400, "--seed", 1, "-v", 0,
+            "-params", "nsr_steps:200", "learning_starts:50", "buffer_size:1000", f"nsr_tau:{nsr_tau}"]  # fmt: skip
+    assert main(list(map(str, argv))) == 0
+    run = tmp_path / "nsr_qmix" / "GridWorldMap1-v0_1"
+    assert yaml.safe_load((run / "GridWorldMap1-v0" / "config.yml").read_text())["nsr_tau"] == nsr_tau
+    model = NSRQMIX.load(run / "GridWorldMap1-v0.zip")
+    if nsr_tau == "auto":  # measured from the NSR phase's D, and saved with the model
+        assert model.nsr_tau == "auto" and model.auto_nsr_tau > 0
+    else:  # from 3 down to 0 over the 400 steps
+        assert (model.nsr_tau(1.0), model.nsr_tau(0.5), model.nsr_tau(0.0)) == (3.0, 1.5, 0.0)
+
+
 @pytest.mark.parametrize("algo_class, phase_key", [(NSRVDN, "nsr_steps"), (DVFTVDN, "pretrain_steps")])
 def test_routed_eval_callback(algo_class, phase_key):
     """The eval env plays the model's policy: routed for NSR-VFT once its NSR networks are fitted, the team's for DVFT."""
