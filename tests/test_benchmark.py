@@ -241,10 +241,12 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 32 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert len(jobs) == 36 and {job.algo for job in jobs} == {"nsr_qmix"}
     paper = benchmark.PAPER_NSR_VFT
     assert overrides["grid_map2", "nsr_qmix_early"] == {**paper, "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
+    assert overrides["grid_map1", "nsr_qmix_early_imitation_team_envs"] == {
+        **paper, "nsr_patience": 2, "imitation_coef": 1.0, "nsr_team_envs": 2, "n_timesteps": 100_000}
     assert overrides["predator_prey", "nsr_qmix_lin7"] == {**paper, "nsr_tau": "lin_7.0", "n_timesteps": 100_000}
     assert overrides["predator_prey", "nsr_qmix_tau1"] == {**paper, "nsr_tau": 1.0, "n_timesteps": 100_000}
     assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {**paper, "nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}

@@ -151,11 +151,13 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
 
 
 #: The NSR learners with an NSR phase that ends once its held-out loss stops improving, without and with imitation
-#: on the routed steps (so that the team alone acts as its experts where they acted).
+#: on the routed steps (so that the team alone acts as its experts where they acted), and each of those with two
+#: of the four training envs run by the team alone after the phase (``_team_envs``, as on predator-prey and Pac-Man).
 EARLY_NSR_PHASE = {
-    f"{algo}_early{suffix}": (algo, {"nsr_patience": 2, **extra})
+    f"{algo}_early{suffix}{envs_suffix}": (algo, {"nsr_patience": 2, **extra, **envs})
     for algo in ("nsr_vdn", "nsr_qmix")
     for suffix, extra in (("", {}), ("_imitation", {"imitation_coef": 1.0}))
+    for envs_suffix, envs in (("", {}), ("_team_envs", {"nsr_team_envs": 2}))
 }
 
 #: The paper's tau on predator-prey and Pac-Man, whose yaml entries ship the routed fraction instead.
