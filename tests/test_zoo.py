@@ -621,6 +621,18 @@ def test_throughput_probe_times_the_checkout_it_is_given():
     assert measured["n_updates"] == (600 - 200) // 4 and measured["steps_per_second"] > 0 and measured["update_ms"] > 0
 
 
+def test_throughput_runs_this_checkouts_nsr_learner_with_the_papers_phase():
+    from zoo.throughput import COMPARISONS, ROOT, probe, with_params
+
+    assert with_params(["--algo", "qmix"], ["a:1"]) == ["--algo", "qmix", "-params", "a:1"]
+    assert with_params(["-params", "n_envs:1", "--env", "E"], ["a:1"]) == ["-params", "a:1", "n_envs:1", "--env", "E"]
+    [(probe_args, params)] = [(args, params) for _, args, params, _ in COMPARISONS if "nsr_qmix" in args]
+    assert {"nsr_patience:None", "imitation_coef:0.0"} <= set(params)
+    # The fixed phase: all 400 steps routed, then an update every 4 env steps once 100 team steps are stored.
+    measured = probe(ROOT, [*probe_args, "-params", "nsr_steps:400", "nsr_check_freq:100", "learning_starts:100"], 800, params)
+    assert measured["n_updates"] == (800 - 400 - 100) // 4
+
+
 def test_team_alone_evaluation_turns_routing_off(tmp_path):
     from stable_baselines3.common.evaluation import evaluate_policy
 

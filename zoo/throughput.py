@@ -12,7 +12,9 @@ machine's slow spells; the tables give each side's median and the median and ran
 
 1. env steps per second of ``qmix`` and ``nsr_qmix`` learning ``GridWorldMap1-v0`` at their shipped
    hyperparameters (the yaml entries, each checkout its own: 4 envs, batch 64, an update per env step of the
-   VecEnv); ``--steps`` steps each, so NSR-QMIX's first 10,000 are its NSR phase;
+   VecEnv); ``--steps`` steps each, so NSR-QMIX's first 10,000 are its NSR phase. This checkout's NSR-QMIX runs
+   the paper's NSR-VFT (``zoo.benchmark.PAPER_NSR_VFT``): its entry has since gained an NSR phase that ends early
+   and the imitation margin, which change what a run computes, and the row measures the code, not the entry;
 2. the same for ``qmix`` on ``PredatorPrey-v0`` (an MLP 64-64 shared by the three agents);
 3. milliseconds per update of ``qmix`` on ``PredatorPrey-v0`` at EPyMARL's sampling rate, 32 sampled
    transitions per env step (one env, ``train_freq=25``, ``batch_size=800``).
@@ -40,18 +42,25 @@ from stable_baselines3.common.env_util import make_vec_env
 from torch.utils.flop_counter import FlopCounterMode
 
 from sb3_nsr import QMIX, VDN
+from zoo.benchmark import PAPER_NSR_VFT
 from zoo.throughput_probe import timed
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = ROOT / "zoo" / "throughput_probe.py"
 PAIRS = {"GridWorldMap1-v0": "GridWorldMap1Robot1-v0", "PredatorPrey-v0": "PredatorPreySingle-v0"}
-#: What is compared against the baseline: a label, the probe's arguments and the measure read from its output.
+#: ``-params`` that give this checkout's NSR learners the entries of ff6a7fd: the paper's fixed NSR phase, no margin.
+PAPER_NSR_PARAMS = [f"{key}:{value}" for key, value in PAPER_NSR_VFT.items()]
+#: What is compared against the baseline: a label, the probe's arguments (both sides), the ``-params`` of this
+#: checkout's side only, and the measure read from the probe's output.
 COMPARISONS = (
-    ("QMIX on `GridWorldMap1-v0`, shipped hyperparameters", ["--algo", "qmix", "--env", "GridWorldMap1-v0"], "steps_per_second"),
-    ("NSR-QMIX on `GridWorldMap1-v0`, shipped hyperparameters", ["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0"], "steps_per_second"),
-    ("QMIX on `PredatorPrey-v0`, shipped hyperparameters", ["--algo", "qmix", "--env", "PredatorPrey-v0"], "steps_per_second"),
+    ("QMIX on `GridWorldMap1-v0`, shipped hyperparameters", ["--algo", "qmix", "--env", "GridWorldMap1-v0"], [],
+     "steps_per_second"),
+    ("NSR-QMIX on `GridWorldMap1-v0`, shipped hyperparameters (the paper's NSR phase)",
+     ["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0"], PAPER_NSR_PARAMS, "steps_per_second"),
+    ("QMIX on `PredatorPrey-v0`, shipped hyperparameters", ["--algo", "qmix", "--env", "PredatorPrey-v0"], [],
+     "steps_per_second"),
     ("QMIX on `PredatorPrey-v0`, batch 800 every 25 steps",
-     ["--algo", "qmix", "--env", "PredatorPrey-v0", "-params", "n_envs:1", "batch_size:800", "train_freq:25"], "update_ms"),
+     ["--algo", "qmix", "--env", "PredatorPrey-v0", "-params", "n_envs:1", "batch_size:800", "train_freq:25"], [], "update_ms"),
 )  # fmt: skip
 
 
@@ -65,10 +74,11 @@ def extracted_checkout(commit: str) -> Path:
     return target
 
 
-def probe(checkout: Path, probe_args: list[str], n_steps: int) -> dict[str, float]:
-    """One measurement of ``zoo/throughput_probe.py`` in a fresh process, with ``checkout`` first on the path."""
+def probe(checkout: Path, probe_args: list[str], n_steps: int, params: list[str] | None = None) -> dict[str, float]:
+    """One measurement of ``zoo/throughput_probe.py`` in a fresh process, with ``checkout`` first on the path;
+    ``params`` (``k:v``) join the ``-params`` of ``probe_args``."""
     env = {**os.environ, "PYTHONPATH": str(checkout)}
-    command = [sys.executable, "-P", str(PROBE), "--steps", str(n_steps), *probe_args]
+    command = [sys.executable, "-P", str(PROBE), "--steps", str(n_steps), *with_params(probe_args, params or [])]
     result = subprocess.run(command, cwd=checkout, env=env, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"{' '.join(command)} in {checkout} failed:\n{result.stderr[-3000:]}")
@@ -76,6 +86,16 @@ def probe(checkout: Path, probe_args: list[str], n_steps: int) -> dict[str, floa
     if not Path(measured["checkout"]).resolve().is_relative_to(checkout.resolve()):
         raise RuntimeError(f"the probe imported {measured['checkout']}, not the checkout {checkout}")
     return measured
+
+
+def with_params(probe_args: list[str], params: list[str]) -> list[str]:
+    """``probe_args`` with ``params`` added to its ``-params`` (one ``-params`` flag, as ``zoo.train`` reads one)."""
+    if not params:
+        return list(probe_args)
+    if "-params" not in probe_args:
+        return [*probe_args, "-params", *params]
+    at = probe_args.index("-params") + 1
+    return [*probe_args[:at], *params, *probe_args[at:]]
 
 
 def median_and_range(ratios: np.ndarray) -> str:
@@ -88,12 +108,12 @@ def compare_with_baseline(baseline: Path, label: str, n_steps: int, n_rounds: in
           "a fresh process per measurement\n")  # fmt: skip
     print(f"| learner and setting | measure | {label} | this checkout | speed-up: median (range) of the rounds |")
     print("|---|---|---:|---:|---:|")
-    for title, probe_args, measure in COMPARISONS:
+    for title, probe_args, now_params, measure in COMPARISONS:
         values: dict[str, list[float]] = defaultdict(list)
         for round_index in range(n_rounds):
-            sides = [("baseline", baseline), ("now", ROOT)]
-            for side, checkout in sides if round_index % 2 == 0 else sides[::-1]:
-                values[side].append(probe(checkout, probe_args, n_steps)[measure])
+            sides = [("baseline", baseline, []), ("now", ROOT, now_params)]
+            for side, checkout, params in sides if round_index % 2 == 0 else sides[::-1]:
+                values[side].append(probe(checkout, probe_args, n_steps, params)[measure])
         old, new = np.asarray(values["baseline"]), np.asarray(values["now"])
         # Steps per second grow with speed, milliseconds per update shrink.
         speedup = new / old if measure == "steps_per_second" else old / new
