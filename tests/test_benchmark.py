@@ -74,6 +74,27 @@ def test_threshold_from_another_folder(tmp_path):
     assert "| nsr_vdn | 1 |" in report and "| vdn | 1 |" not in report  # the main folder's runs set the bar, not the rows
 
 
+def test_rerun_table_by_hand():
+    def timed(c: Curves, seconds: list[float]) -> Curves:
+        for result, s in zip(c.results, seconds):
+            result["seconds"] = s
+        return c
+
+    # Final returns (the last three evaluations): there -3, -1 and -2 (mean -2, its seeds -3 to -1).
+    there = {"vdn": timed(curves([[-9, -3, -3, -3], [-9, -1, -1, -1], [-9, -2, -2, -2]], "vdn"), [100.0, 110.0, 120.0]),
+             "qmix": timed(curves([[-9, -2, -2, -2], [-9, -2, -2, -2]], "qmix"), [50.0, 50.0])}
+    here = {"vdn": timed(curves([[-9, -4, -4, -4], [-9, -1, -1, -1]], "vdn"), [80.0, 90.0]),  # mean -2.5: inside
+            "qmix": timed(curves([[-9, 0, 0, 0]], "qmix"), [40.0]),  # 0: above both of its seeds
+            "nsr_vdn": timed(curves([[-9, 0, 0, 0]], "nsr_vdn"), [10.0])}  # not run there: no row
+    lines = benchmark.rerun_table(here, there, Path("old"))
+    assert lines[0].startswith("Against `old`, the runs of both folders")
+    rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ") for line in lines[4:]}
+    assert rows["vdn"] == ["vdn", "3 / 2", "-2.00 +- 0.82", "-3.00 to -1.00", "-2.50 +- 1.50", "yes", "110 / 85"]
+    assert rows["qmix"][1:] == ["2 / 1", "-2.00 +- 0.00", "-2.00 to -2.00", "0.00 +- 0.00", "no", "50 / 40"]
+    assert set(rows) == {"vdn", "qmix"}
+    assert benchmark.rerun_table({"nsr_vdn": here["nsr_vdn"]}, there, Path("old")) == []
+
+
 def test_plot_of_a_partial_experiment(tmp_path):
     # --report-only while the suite runs: one family has finished runs, the other none yet.
     partial = {"vdn": curves([[-10, -8, -4], [-10, -6, -2]], "vdn")}

@@ -30,7 +30,9 @@ so that a label means what it measured whatever the yaml ships. ``-params`` go o
 tau, a handover variant's) on top of those: ``-params`` overrides hyperparameters of every run that takes them
 (``nsr_bootstrap:executed`` reaches the NSR learners only); give such a variant its own ``--out``, and
 ``--threshold-from`` the main suite's folder: its best final returns then set the variant's thresholds, so that
-the steps to 90% compare across the folders.
+the steps to 90% compare across the folders. A rerun of the suite in a folder of its own, read with
+``--threshold-from`` the folder it reruns, also gets each label's final returns beside that folder's
+(:func:`rerun_table`).
 
 ``--suite handover`` holds issue 18's ways for the router to hand control to the team (:func:`handover_variants`),
 on predator-prey and Pac-Man, read against the paper suite: ``--threshold-from benchmarks/paper_full`` makes that
@@ -488,6 +490,34 @@ def experiment_table(
     return lines
 
 
+def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source: Path) -> list[str]:
+    """
+    The labels run in both folders, side by side: a rerun of a suite (``curves``) against the folder it reruns
+    (``reference``, from ``source``). A rerun's final return is "within the spread" where its mean over seeds lies
+    between the lowest and the highest of the reference's seeds. Seconds per run compare across folders only where
+    both ran on the same machine on the same day: this machine's speed moves between days.
+    """
+    rows = []
+    for label, c in curves.items():
+        if (old := reference.get(label)) is None:
+            continue
+        new_mean, low, high = float(c.final.mean()), float(old.final.min()), float(old.final.max())
+        seconds = [np.mean([r["seconds"] for r in runs.results]) for runs in (old, c)]
+        rows.append(f"| {label} | {len(old.results)} / {len(c.results)} | {old.final.mean():.2f} +- {old.final.std():.2f} "
+                    f"| {low:.2f} to {high:.2f} | {new_mean:.2f} +- {c.final.std():.2f} "
+                    f"| {'yes' if low <= new_mean <= high else 'no'} | {seconds[0]:.0f} / {seconds[1]:.0f} |")  # fmt: skip
+    if not rows:
+        return []
+    return [
+        f"Against `{source}`, the runs of both folders: the final return there (mean +- std over its seeds, and its "
+        "seeds' lowest to highest) and here; within the spread where this folder's mean lies in that range.", "",
+        "| run | seeds there / here | final return there | its seeds | final return here | within the spread "
+        "| mean seconds per run, there / here |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+        *rows,
+    ]  # fmt: skip
+
+
 def routed_steps(curves: Curves) -> str:
     """The routed fraction of the agents' steps just before the jump-start evaluation and over the whole run, as
     means over seeds ("" for a learner that does not route; the first part only where the runs logged it)."""
@@ -681,6 +711,8 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
         table_best = best[0] if best else max(float(c.final.mean()) for c in curves.values())
         metrics = metrics_table(curves, floor, table_best, team_alone, reference)
         lines += ["", *metrics] if metrics else []
+        rerun = rerun_table(curves, reference, threshold_from) if threshold_from else []
+        lines += ["", *rerun] if rerun else []
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)
     lines += ["", "## Time", ""] + time_table(out, experiments)
