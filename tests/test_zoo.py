@@ -622,10 +622,8 @@ def test_throughput_probe_times_the_checkout_it_is_given():
 
 
 def test_throughput_runs_this_checkouts_nsr_learner_with_the_papers_phase():
-    from zoo.throughput import COMPARISONS, ROOT, probe, with_params
+    from zoo.throughput import COMPARISONS, ROOT, probe
 
-    assert with_params(["--algo", "qmix"], ["a:1"]) == ["--algo", "qmix", "-params", "a:1"]
-    assert with_params(["-params", "n_envs:1", "--env", "E"], ["a:1"]) == ["-params", "a:1", "n_envs:1", "--env", "E"]
     [(probe_args, params)] = [(args, params) for _, args, params, _ in COMPARISONS if "nsr_qmix" in args]
     assert {"nsr_patience:None", "imitation_coef:0.0"} <= set(params)
     # The fixed phase: all 400 steps routed, then an update every 4 env steps once 100 team steps are stored.

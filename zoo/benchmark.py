@@ -490,7 +490,7 @@ def experiment_table(
     return lines
 
 
-def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source: Path) -> list[str]:
+def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source: Path | None) -> list[str]:
     """
     The labels run in both folders, side by side: a rerun of a suite (``curves``) against the folder it reruns
     (``reference``, from ``source``). A rerun's final return is "within the spread" where its mean over seeds lies
@@ -711,7 +711,7 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
         table_best = best[0] if best else max(float(c.final.mean()) for c in curves.values())
         metrics = metrics_table(curves, floor, table_best, team_alone, reference)
         lines += ["", *metrics] if metrics else []
-        rerun = rerun_table(curves, reference, threshold_from) if threshold_from else []
+        rerun = rerun_table(curves, reference, threshold_from)
         lines += ["", *rerun] if rerun else []
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
     lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", ""] + similarity_figures(out)

@@ -75,10 +75,11 @@ def extracted_checkout(commit: str) -> Path:
 
 
 def probe(checkout: Path, probe_args: list[str], n_steps: int, params: list[str] | None = None) -> dict[str, float]:
-    """One measurement of ``zoo/throughput_probe.py`` in a fresh process, with ``checkout`` first on the path;
-    ``params`` (``k:v``) join the ``-params`` of ``probe_args``."""
+    """One measurement of this checkout's ``zoo/throughput_probe.py`` in a fresh process, with ``checkout`` first on
+    the path; ``params`` (``k:v``) join the overrides of ``probe_args``."""
     env = {**os.environ, "PYTHONPATH": str(checkout)}
-    command = [sys.executable, "-P", str(PROBE), "--steps", str(n_steps), *with_params(probe_args, params or [])]
+    overrides = ["-params", *params] if params else []
+    command = [sys.executable, "-P", str(PROBE), "--steps", str(n_steps), *probe_args, *overrides]
     result = subprocess.run(command, cwd=checkout, env=env, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"{' '.join(command)} in {checkout} failed:\n{result.stderr[-3000:]}")
@@ -86,16 +87,6 @@ def probe(checkout: Path, probe_args: list[str], n_steps: int, params: list[str]
     if not Path(measured["checkout"]).resolve().is_relative_to(checkout.resolve()):
         raise RuntimeError(f"the probe imported {measured['checkout']}, not the checkout {checkout}")
     return measured
-
-
-def with_params(probe_args: list[str], params: list[str]) -> list[str]:
-    """``probe_args`` with ``params`` added to its ``-params`` (one ``-params`` flag, as ``zoo.train`` reads one)."""
-    if not params:
-        return list(probe_args)
-    if "-params" not in probe_args:
-        return [*probe_args, "-params", *params]
-    at = probe_args.index("-params") + 1
-    return [*probe_args[:at], *params, *probe_args[at:]]
 
 
 def median_and_range(ratios: np.ndarray) -> str:

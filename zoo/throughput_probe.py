@@ -36,7 +36,8 @@ def main() -> None:
     parser.add_argument("--algo", required=True)
     parser.add_argument("--env", required=True)
     parser.add_argument("--steps", type=int, required=True, help="env steps of learning, timed")
-    parser.add_argument("-params", "--hyperparams", nargs="*", default=[], help="k:v overrides of the yaml entry")
+    parser.add_argument("-params", "--hyperparams", nargs="*", action="extend", default=[],
+                        help="k:v overrides of the yaml entry (may be given more than once)")
     args = parser.parse_args()
 
     import torch as th
