@@ -82,15 +82,18 @@ def test_rerun_table_by_hand():
 
     # Final returns (the last three evaluations): there -3, -1 and -2 (mean -2, its seeds -3 to -1).
     there = {"vdn": timed(curves([[-9, -3, -3, -3], [-9, -1, -1, -1], [-9, -2, -2, -2]], "vdn"), [100.0, 110.0, 120.0]),
-             "qmix": timed(curves([[-9, -2, -2, -2], [-9, -2, -2, -2]], "qmix"), [50.0, 50.0])}
-    here = {"vdn": timed(curves([[-9, -4, -4, -4], [-9, -1, -1, -1]], "vdn"), [80.0, 90.0]),  # mean -2.5: inside
+             "qmix": timed(curves([[-9, -2, -2, -2], [-9, -2.5, -2.5, -2.5]], "qmix"), [50.0, 50.0])}
+    here = {"vdn": timed(curves([[-9, -4, -4, -4], [-9, -1.5, -1.5, -1.5]], "vdn"), [80.0, 90.0]),  # mean -2.75: inside
             "qmix": timed(curves([[-9, 0, 0, 0]], "qmix"), [40.0]),  # 0: above both of its seeds
             "nsr_vdn": timed(curves([[-9, 0, 0, 0]], "nsr_vdn"), [10.0])}  # not run there: no row
     lines = benchmark.rerun_table(here, there, Path("old"))
     assert lines[0].startswith("Against `old`, the runs of both folders")
     rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ") for line in lines[4:]}
-    assert rows["vdn"] == ["vdn", "3 / 2", "-2.00 +- 0.82", "-3.00 to -1.00", "-2.50 +- 1.50", "yes", "110 / 85"]
-    assert rows["qmix"][1:] == ["2 / 1", "-2.00 +- 0.00", "-2.00 to -2.00", "0.00 +- 0.00", "no", "50 / 40"]
+    # The rank test, exact (no ties): vdn's -1.5 beats two of there's seeds and -4 none, U = 2; of the 10 equally
+    # likely ways to place 2 seeds among 5 ranks, 4 give U <= 2, so p = 2 * 4/10. qmix's 0 beats both, U = 2 = its
+    # most of 3 equally likely values: p = 2 * 1/3.
+    assert rows["vdn"] == ["vdn", "3 / 2", "-2.00 +- 0.82", "-3.00 to -1.00", "-2.75 +- 1.25", "yes", "0.80", "110 / 85"]
+    assert rows["qmix"][1:] == ["2 / 1", "-2.25 +- 0.25", "-2.50 to -2.00", "0.00 +- 0.00", "no", "0.67", "50 / 40"]
     assert set(rows) == {"vdn", "qmix"}
     assert benchmark.rerun_table({"nsr_vdn": here["nsr_vdn"]}, there, Path("old")) == []
 

@@ -494,26 +494,33 @@ def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source:
     """
     The labels run in both folders, side by side: a rerun of a suite (``curves``) against the folder it reruns
     (``reference``, from ``source``). A rerun's final return is "within the spread" where its mean over seeds lies
-    between the lowest and the highest of the reference's seeds. Seconds per run compare across folders only where
-    both ran on the same machine on the same day: this machine's speed moves between days.
+    between the lowest and the highest of the reference's seeds. A mean can leave that range through one seed, so
+    each row also gives the two-sided Mann-Whitney U test's p-value of the two folders' seeds (scipy's exact test
+    where no return is tied, its normal approximation otherwise): with 5 seeds a side it can go as low as 0.008,
+    a shift of the whole distribution. Seconds per run compare across folders only where both ran on the same
+    machine on the same day: this machine's speed moves between days.
     """
+    from scipy.stats import mannwhitneyu
+
     rows = []
     for label, c in curves.items():
         if (old := reference.get(label)) is None:
             continue
         new_mean, low, high = float(c.final.mean()), float(old.final.min()), float(old.final.max())
         seconds = [np.mean([r["seconds"] for r in runs.results]) for runs in (old, c)]
+        p_value = mannwhitneyu(c.final, old.final).pvalue
         rows.append(f"| {label} | {len(old.results)} / {len(c.results)} | {old.final.mean():.2f} +- {old.final.std():.2f} "
                     f"| {low:.2f} to {high:.2f} | {new_mean:.2f} +- {c.final.std():.2f} "
-                    f"| {'yes' if low <= new_mean <= high else 'no'} | {seconds[0]:.0f} / {seconds[1]:.0f} |")  # fmt: skip
+                    f"| {'yes' if low <= new_mean <= high else 'no'} | {p_value:.2f} | {seconds[0]:.0f} / {seconds[1]:.0f} |")  # fmt: skip
     if not rows:
         return []
     return [
         f"Against `{source}`, the runs of both folders: the final return there (mean +- std over its seeds, and its "
-        "seeds' lowest to highest) and here; within the spread where this folder's mean lies in that range.", "",
+        "seeds' lowest to highest) and here; within the spread where this folder's mean lies in that range; the "
+        "two-sided Mann-Whitney U test of the two folders' seeds (a small p: the final returns moved).", "",
         "| run | seeds there / here | final return there | its seeds | final return here | within the spread "
-        "| mean seconds per run, there / here |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| rank test p | mean seconds per run, there / here |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
         *rows,
     ]  # fmt: skip
 
