@@ -90,8 +90,8 @@ def test_rerun_table_by_hand():
     assert lines[0].startswith("Against `old`, the runs of both folders")
     rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ") for line in lines[4:]}
     # The rank test, exact (no ties): vdn's -1.5 beats two of there's seeds and -4 none, U = 2; of the 10 equally
-    # likely ways to place 2 seeds among 5 ranks, 4 give U <= 2, so p = 2 * 4/10. qmix's 0 beats both, U = 2 = its
-    # most of 3 equally likely values: p = 2 * 1/3.
+    # likely ways to place 2 seeds among 5 ranks, 4 give U <= 2, so p = 2 * 4/10. qmix's 0 beats both of there's
+    # seeds, U = 2, the largest of its 3 equally likely values (0, 1, 2): p = 2 * 1/3.
     assert rows["vdn"] == ["vdn", "3 / 2", "-2.00 +- 0.82", "-3.00 to -1.00", "-2.75 +- 1.25", "yes", "0.80", "110 / 85"]
     assert rows["qmix"][1:] == ["2 / 1", "-2.25 +- 0.25", "-2.50 to -2.00", "0.00 +- 0.00", "no", "0.67", "50 / 40"]
     assert set(rows) == {"vdn", "qmix"}

@@ -496,8 +496,8 @@ def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source:
     (``reference``, from ``source``). A rerun's final return is "within the spread" where its mean over seeds lies
     between the lowest and the highest of the reference's seeds. A mean can leave that range through one seed, so
     each row also gives the two-sided Mann-Whitney U test's p-value of the two folders' seeds (scipy's exact test
-    where no return is tied, its normal approximation otherwise): with 5 seeds a side it can go as low as 0.008,
-    a shift of the whole distribution. Seconds per run compare across folders only where both ran on the same
+    where no return is tied, its normal approximation otherwise). With 5 seeds a side it reaches 0.008, where every
+    seed of one folder ends above every seed of the other. Seconds per run compare across folders only where both ran on the same
     machine on the same day: this machine's speed moves between days.
     """
     from scipy.stats import mannwhitneyu
