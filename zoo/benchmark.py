@@ -497,8 +497,8 @@ def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source:
     between the lowest and the highest of the reference's seeds. A mean can leave that range through one seed, so
     each row also gives the two-sided Mann-Whitney U test's p-value of the two folders' seeds (scipy's exact test
     where no return is tied, its normal approximation otherwise). With 5 seeds a side it reaches 0.008, where every
-    seed of one folder ends above every seed of the other. Seconds per run compare across folders only where both ran on the same
-    machine on the same day: this machine's speed moves between days.
+    seed of one folder ends above every seed of the other. Seconds per run compare across folders only where both
+    ran on the same machine on the same day: this machine's speed moves between days.
     """
     from scipy.stats import mannwhitneyu
 
@@ -511,7 +511,8 @@ def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source:
         p_value = mannwhitneyu(c.final, old.final).pvalue
         rows.append(f"| {label} | {len(old.results)} / {len(c.results)} | {old.final.mean():.2f} +- {old.final.std():.2f} "
                     f"| {low:.2f} to {high:.2f} | {new_mean:.2f} +- {c.final.std():.2f} "
-                    f"| {'yes' if low <= new_mean <= high else 'no'} | {p_value:.2f} | {seconds[0]:.0f} / {seconds[1]:.0f} |")  # fmt: skip
+                    f"| {'yes' if low <= new_mean <= high else 'no'} | {p_value:.2f} "
+                    f"| {seconds[0]:.0f} / {seconds[1]:.0f} |")  # fmt: skip
     if not rows:
         return []
     return [
