@@ -134,7 +134,8 @@ class ExperimentManager:
         except ValueError as exc:
             env.close()
             raise UsageError(f"{self.algo} cannot take {self.env_id}: {exc}") from None
-        probe = DummyVecEnv([lambda: env])
+        # As many envs as the run will have: a learner's checks may depend on n_envs (NSR-VFT's team envs).
+        probe = DummyVecEnv([lambda: env] + [self._probe_env for _ in range(self.n_envs - 1)])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
