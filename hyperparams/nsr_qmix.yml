@@ -10,8 +10,9 @@
 # its held-out loss stops improving, nsr_steps its cap; null: the paper's fixed phase), nsr_target, routing_rule,
 # imitation_coef (a number or lin_<x>; an extension, 1.0 in `default`, the grid ids' and PredatorPrey-v0's, 0.0
 # the paper's, on PacMan-v0), nsr_routed_fraction (with nsr_tau auto: tau routes this fraction of the NSR phase's
-# states; a number or lin_<x>; PredatorPrey-v0's and PacMan-v0's lin_1.2), nsr_team_envs (an extension: that many
-# training envs run by the team alone after the NSR phase; 0 routes all, PredatorPrey-v0's and PacMan-v0's 2).
+# states; a number or lin_<x>; PredatorPrey-v0's and PacMan-v0's lin_1.2), nsr_team_fraction (an extension: that
+# fraction of the training episodes after the NSR phase run by the team alone; 0 routes all, PredatorPrey-v0's and
+# PacMan-v0's 0.5: with 4 envs, two of them, whatever n_envs a user passes).
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
 # and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
 # PredatorPrey-v0's and PacMan-v0's routed fractions too; the other ids' nsr_tau is the untuned 1.0 (the paper's
@@ -129,14 +130,15 @@ PredatorPrey-v0:
   env_wrapper: sb3_nsr.transfer.expert_router
   # tau from the NSR phase's own D, so that a routed fraction of its states, held at all of them for the first
   # sixth of the budget, then decaying to none, is routed; DQfD's margin on the routed steps, the phase that ends
-  # early, and after it two of the four training envs run by the team alone (nsr_team_envs). With these the team
-  # alone, router off, ended at -16.5 +- 3.4, level with DVFT-QMIX (-17.5) and above its experts (-18.7; -32.1
-  # for the fixed tau 1.0 under its router), with the jump start and 6x plain QMIX's speed (BENCHMARKS.md,
+  # early, and after it half the training episodes run by the team alone (nsr_team_fraction: two of the four
+  # envs). With these the team alone, router off, ended at -16.5 +- 3.4, level with DVFT-QMIX (-17.5) and above
+  # its experts (-18.7; -32.1 for the fixed tau 1.0 under its router), with the jump start and 6x plain QMIX's
+  # speed (BENCHMARKS.md,
   # "Routing that hands control over", predator-prey: fraction_held_team_envs_imitation_early, measured at
   # 100,000 steps; -20.0 alone with every env routed).
   nsr_tau: auto
   nsr_routed_fraction: lin_1.2
-  nsr_team_envs: 2
+  nsr_team_fraction: 0.5
   n_step: 1
   delta: 0.8
   nsr_steps: 10000
@@ -164,13 +166,13 @@ PacMan-v0:
   env_wrapper: sb3_nsr.transfer.expert_router
   # tau from the NSR phase's own D, held at all of its states for the first sixth of the budget, then decaying
   # to none; the phase that ends early; after it, two of the four training envs run by the team alone
-  # (nsr_team_envs), and no margin on the routed steps, so that the team learns past its experts instead of
+  # (nsr_team_fraction: 0.5 of 4 envs), and no margin on the routed steps, so that the team learns past its experts instead of
   # becoming them. With these the team alone, router off, ended at -8.6 +- 1.4 (plain QMIX -10.3), with the jump start
   # (BENCHMARKS.md, "Routing that hands control over", Pac-Man: fraction_held_team_envs_early, measured at
   # 100,000 steps; with imitation the team stayed at its experts' level, -30).
   nsr_tau: auto
   nsr_routed_fraction: lin_1.2
-  nsr_team_envs: 2
+  nsr_team_fraction: 0.5
   n_step: 1
   delta: 0.8
   nsr_steps: 10000

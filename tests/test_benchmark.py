@@ -133,7 +133,7 @@ def test_the_paper_suite_runs_the_papers_nsr_vft_whatever_the_yaml_ships(tmp_pat
     assert overrides["predator_prey", "qmix"] == {"imitation_coef": 0.5, "nsr_tau": "lin_3.0", "n_timesteps": 100_000}
     assert benchmark.plan(experiments[:1], 1, "full", tmp_path, algos=["nsr_vdn"])[0].overrides["nsr_tau"] == 1.0
     model = shipped_run("nsr_vdn", "PredatorPrey-v0", 0, overrides["tau", "nsr_vdn_tau5"]).model
-    assert model.nsr_routed_fraction is None and model.nsr_patience is None and model.nsr_team_envs == 0
+    assert model.nsr_routed_fraction is None and model.nsr_patience is None and model.nsr_team_fraction == 0.0
 
 
 def test_reference_returns():
@@ -270,7 +270,7 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     assert overrides["grid_map2", "nsr_qmix_early"] == {**paper, "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
     assert overrides["grid_map1", "nsr_qmix_early_imitation_team_envs"] == {
-        **paper, "nsr_patience": 2, "imitation_coef": 1.0, "nsr_team_envs": 2, "n_timesteps": 100_000}
+        **paper, "nsr_patience": 2, "imitation_coef": 1.0, "nsr_team_fraction": 0.5, "n_timesteps": 100_000}
     assert overrides["predator_prey", "nsr_qmix_lin7"] == {**paper, "nsr_tau": "lin_7.0", "n_timesteps": 100_000}
     assert overrides["predator_prey", "nsr_qmix_tau1"] == {**paper, "nsr_tau": 1.0, "n_timesteps": 100_000}
     assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {**paper, "nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}
@@ -280,11 +280,11 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     assert overrides["predator_prey", "nsr_qmix_fraction_held_imitation_early"]["nsr_routed_fraction"] == "lin_1.2"
     assert overrides["predator_prey", "nsr_qmix_fraction_held_briefly_imitation_early"]["nsr_routed_fraction"] == "lin_1.1"
     assert overrides["pacman", "nsr_qmix_fraction_held_team_envs_early"] == {
-        **paper, "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_envs": 2, "n_timesteps": 100_000}
+        **paper, "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_fraction": 0.5, "n_timesteps": 100_000}
     held = overrides["pacman", "nsr_qmix_fraction_held_early"]
-    assert held["nsr_routed_fraction"] == "lin_1.2" and held["imitation_coef"] == 0.0 and held["nsr_team_envs"] == 0
+    assert held["nsr_routed_fraction"] == "lin_1.2" and held["imitation_coef"] == 0.0 and held["nsr_team_fraction"] == 0.0
     with_imitation = overrides["predator_prey", "nsr_qmix_fraction_held_team_envs_imitation_early"]
-    assert with_imitation["nsr_team_envs"] == 2 and with_imitation["imitation_coef"] == 1.0
+    assert with_imitation["nsr_team_fraction"] == 0.5 and with_imitation["imitation_coef"] == 1.0
     assert all(Path(job.run_dir).parent.name == job.label for job in jobs)
     early = benchmark.plan(benchmark.SUITES["handover"], 2, "full", tmp_path, labels=["nsr_vdn_fraction_imitation_early"])
     assert [(job.experiment, job.seed) for job in early] == [("predator_prey", 0), ("predator_prey", 1), ("pacman", 0), ("pacman", 1)]

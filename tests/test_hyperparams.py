@@ -202,7 +202,7 @@ def test_a_study_of_tau_turns_off_the_routed_fraction_of_the_entry(algo, env_id)
     refusing every trial."""
     shipped = shipped_run(algo, env_id, 0)
     assert shipped.model.nsr_tau == "auto" and shipped.model.nsr_routed_fraction(0.9) == pytest.approx(1.08)
-    assert shipped.model.nsr_team_envs == 2
+    assert shipped.model.nsr_team_fraction == 0.5
     assert shipped.model.imitation_coef == (0.0 if env_id == "PacMan-v0" else 1.0)
     with pytest.raises(ValueError, match="needs nsr_routed_fraction=None"):
         shipped_run(algo, env_id, 0, {"nsr_tau": 2.0})

@@ -3,6 +3,9 @@ NSR-VFT's phases, save/load and argument checks."""
 
 from __future__ import annotations
 
+import json
+import zipfile
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -17,6 +20,7 @@ import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.transfer import NSRCollector, NSRModel, expert_router, n_step_returns, nsr_distance
+from sb3_nsr.transfer.nsr_vft import runs_alone
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
 from wrappers import NSRRouter
 from wrappers.info_keys import EXECUTED_ACTION
@@ -872,26 +876,68 @@ def test_nsr_routed_fraction_sets_tau_from_the_nsr_phase_and_follows_its_schedul
         NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_routed_fraction=0.5)
 
 
-def test_team_envs_run_without_the_router_after_the_nsr_phase(tmp_path):
-    model = NSRVDN("MlpPolicy", routed_vec_env(n_envs=3), nsr_tau=1e9, nsr_team_envs=1, nsr_steps=150, seed=0,
+def test_runs_alone_hands_out_the_fraction_of_the_episode_slots_by_hand():
+    # floor((j + 1) f) > floor(j f): with f = 1/4, slots 3 and 7 (floor goes 0, 0, 0, 1, 1, 1, 1, 2).
+    assert [runs_alone(j, 0.25) for j in range(8)] == [False, False, False, True] * 2
+    assert [runs_alone(j, 0.5) for j in range(6)] == [False, True] * 3
+    assert not any(runs_alone(j, 0.0) for j in range(10))
+    # 0.4: floor(0.4 j) = 0, 0, 0, 1, 1, 2 for j = 0 .. 5, so slots 2 and 4 of every 5.
+    assert [runs_alone(j, 0.4) for j in range(5)] == [False, False, True, False, True]
+
+
+def test_team_episodes_run_without_the_router_after_the_nsr_phase(tmp_path):
+    model = NSRVDN("MlpPolicy", routed_vec_env(n_envs=4), nsr_tau=1e9, nsr_team_fraction=0.5, nsr_steps=200, seed=0,
                    nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
-    model.learn(60)
-    assert model.env.get_attr("mode") == ["experts"] * 3  # the NSR phase takes every env's episodes
-    model.learn(360, reset_num_timesteps=False)
-    assert model.env.get_attr("mode") == ["route", "route", "team"]
+    model.learn(80)
+    assert model.env.get_attr("mode") == ["experts"] * 4  # the NSR phase takes every env's episodes
+    model.learn(600, reset_num_timesteps=False)
+    # Slots j = episode * 4 + env: with half of them the team's, envs 1 and 3 run alone episode after episode.
+    assert model.env.get_attr("mode") == ["route", "team", "route", "team"]
     buffer = model.replay_buffer
     routed = buffer.routed[: buffer.size()]
-    # tau is huge: the routed envs hand every step to the experts, the last env none.
-    assert routed[:, :2].all() and not routed[:, 2].any()
-    assert (buffer.actions[: buffer.size(), :2] == GREEDY).all()
-    assert len({tuple(a) for a in buffer.actions[: buffer.size(), 2]}) > 1  # the team's own, exploring, actions
-    assert model.routed_fraction == pytest.approx(2 / 3)
+    # tau is huge: the routed envs hand every step to the experts, the team's envs none.
+    assert routed[:, [0, 2]].all() and not routed[:, [1, 3]].any()
+    assert (buffer.actions[: buffer.size(), [0, 2]] == GREEDY).all()
+    assert len({tuple(a) for a in buffer.actions[: buffer.size(), 1]}) > 1  # the team's own, exploring, actions
+    assert model.routed_fraction == pytest.approx(1 / 2)
     model.save(tmp_path / "model.zip")
-    loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env(n_envs=3))
-    loaded.learn(3, reset_num_timesteps=False)
-    assert loaded.nsr_team_envs == 1 and loaded.env.get_attr("mode") == ["route", "route", "team"]
-    with pytest.raises(ValueError, match="at least one of the 3 envs routed"):
-        NSRVDN("MlpPolicy", routed_vec_env(n_envs=3), nsr_team_envs=3)
+    loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env(n_envs=4))
+    loaded.learn(4, reset_num_timesteps=False)
+    assert loaded.nsr_team_fraction == 0.5 and loaded.env.get_attr("mode") == ["route", "team", "route", "team"]
+    np.testing.assert_array_equal(loaded.nsr_team_episodes, model.nsr_team_episodes)
+    with pytest.raises(ValueError, match=r"nsr_team_fraction must be in \[0, 1\)"):
+        NSRVDN("MlpPolicy", routed_vec_env(n_envs=4), nsr_team_fraction=1.0)
+
+
+def test_team_episodes_with_one_env_alternate_with_routed_ones():
+    model = NSRVDN("MlpPolicy", routed_vec_env(n_envs=1), nsr_tau=1e9, nsr_team_fraction=0.5, nsr_steps=150, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
+    model.learn(150 + 6 * 50)  # the NSR phase's three 50-step episodes (the time limit), then six more
+    buffer = model.replay_buffer
+    ends = np.flatnonzero(buffer.dones[: buffer.size(), 0]) + 1
+    episodes = np.split(buffer.routed[: buffer.size(), 0], ends)[: len(ends)]  # the finished ones
+    assert len(episodes) == 6 and all(len(e) == 50 for e in episodes)
+    # Slot j = episode (one env): the first episode after the phase is routed, the next the team's, and so on.
+    assert [bool(e.all()) for e in episodes] == [True, False] * 3
+    assert [bool(e.any()) for e in episodes] == [True, False] * 3
+    assert model.nsr_team_episodes.tolist() == [6]
+
+
+def test_a_model_saved_with_a_count_of_team_envs_loads_with_their_fraction(tmp_path):
+    model = NSRVDN("MlpPolicy", routed_vec_env(n_envs=4), nsr_steps=200, seed=0, **SMALL)
+    model.save(tmp_path / "model.zip")
+    # What a zip of before nsr_team_fraction holds: the count, nsr_team_envs.
+    with zipfile.ZipFile(tmp_path / "model.zip") as old:
+        files = {name: old.read(name) for name in old.namelist()}
+    data = json.loads(files["data"])
+    del data["nsr_team_fraction"], data["nsr_team_episodes"]
+    data["nsr_team_envs"] = 2
+    files["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(tmp_path / "old.zip", "w") as new:
+        for name, content in files.items():
+            new.writestr(name, content)
+    loaded = NSRVDN.load(tmp_path / "old.zip", env=routed_vec_env(n_envs=4))
+    assert loaded.nsr_team_fraction == 0.5 and not hasattr(loaded, "nsr_team_envs")
 
 
 # ------------------------------------------------------------------------------------------- imitation on routed steps

@@ -486,6 +486,7 @@ BAD_RANGES = [
     ("nsr_qmix", "imitation_coef:-1", "imitation_coef must be at least 0"),
     ("nsr_vdn", "expert_margin:0", "expert_margin must be positive"),
     ("nsr_vdn", ["nsr_tau:auto", "nsr_routed_fraction:-0.5"], "nsr_routed_fraction must be at least 0"),
+    ("nsr_qmix", "nsr_team_fraction:1.0", "nsr_team_fraction must be in [0, 1)"),
     ("dvft_qmix", "pretrain_steps:-1", "pretrain_steps must be at least 0"),
     ("dvft_qmix", "pretrain_epsilon:1.5", "pretrain_epsilon must be in [0, 1]"),
     ("dvft_vdn", "alpha:2", "alpha must be in [0, 1]"),

@@ -72,7 +72,7 @@ PAPER_TAUS = (2.0, 3.0, 5.0, 7.0)
 #: The paper's NSR-VFT: a fixed tau and NSR phase, no margin on the routed steps, every env routed. Every NSR run
 #: of a suite starts from it (:attr:`Experiment.nsr_base`), ``-params`` and then its label's own keys on top, so
 #: that a label means what it measured whatever a yaml entry ships.
-PAPER_NSR_VFT = {"nsr_routed_fraction": None, "imitation_coef": 0.0, "nsr_patience": None, "nsr_team_envs": 0}
+PAPER_NSR_VFT = {"nsr_routed_fraction": None, "imitation_coef": 0.0, "nsr_patience": None, "nsr_team_fraction": 0.0}
 N_EVALUATIONS = 20
 FINAL_EVALUATIONS = 3
 #: The jump start is read at this fraction of the budget: just after the 10,000-step NSR / pre-training phase.
@@ -147,8 +147,8 @@ def handover_variants(start_tau: float) -> dict[str, tuple[str, dict[str, Any]]]
         variants[f"{algo}_fraction_held_briefly_imitation_early"] = (algo, {**from_all, "nsr_routed_fraction": "lin_1.1"})
         held = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2}
         variants[f"{algo}_fraction_held_early"] = (algo, held)
-        variants[f"{algo}_fraction_held_team_envs_early"] = (algo, {**held, "nsr_team_envs": 2})
-        variants[f"{algo}_fraction_held_team_envs_imitation_early"] = (algo, {**held, "nsr_team_envs": 2, "imitation_coef": 1.0})
+        variants[f"{algo}_fraction_held_team_envs_early"] = (algo, {**held, "nsr_team_fraction": 0.5})
+        variants[f"{algo}_fraction_held_team_envs_imitation_early"] = (algo, {**held, "nsr_team_fraction": 0.5, "imitation_coef": 1.0})
     return variants
 
 
@@ -159,7 +159,7 @@ EARLY_NSR_PHASE = {
     f"{algo}_early{suffix}{envs_suffix}": (algo, {"nsr_patience": 2, **extra, **envs})
     for algo in ("nsr_vdn", "nsr_qmix")
     for suffix, extra in (("", {}), ("_imitation", {"imitation_coef": 1.0}))
-    for envs_suffix, envs in (("", {}), ("_team_envs", {"nsr_team_envs": 2}))
+    for envs_suffix, envs in (("", {}), ("_team_envs", {"nsr_team_fraction": 0.5}))
 }
 
 #: The paper's tau on predator-prey and Pac-Man, whose yaml entries ship the routed fraction instead.

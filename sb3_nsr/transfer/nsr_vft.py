@@ -51,6 +51,16 @@ def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> 
     return float(sorted_distances[count - 1]) if count > 0 else 0.0
 
 
+def runs_alone(slot: int, fraction: float) -> bool:
+    """
+    Whether the team runs episode slot ``slot`` without the router (``nsr_team_fraction``). Slots are numbered
+    across the envs first, ``slot = episode * n_envs + env``, and one slot in every ``1 / fraction`` goes to the
+    team: slot ``j`` does when ``floor((j + 1) * fraction) > floor(j * fraction)``. So a fraction of the
+    episodes that is exact after every few slots whatever ``n_envs`` is, without a random draw.
+    """
+    return math.floor((slot + 1) * fraction) > math.floor(slot * fraction)
+
+
 def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float) -> th.Tensor:
     """
     DQfD's supervised large-margin loss (Hester et al., AAAI 2018, eq. 2) on each agent's own values, over the
@@ -135,10 +145,12 @@ class NSRValueTransfer(RoutedTeam):
         number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
         task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first sixth of
         training and then hands them over linearly
-    :param nsr_team_envs: of the training envs, this many (the last ones) run without the router after the NSR
-        phase, an extension: there the team acts, and explores, as its plain learner does, beside the routed
-        envs, so that it learns the values of its own actions in the states the experts take over elsewhere; 0
-        (the paper's) routes every env. The routed fraction counts their steps as the team's
+    :param nsr_team_fraction: the fraction of the training episodes after the NSR phase that run without the
+        router, an extension: there the team acts, and explores, as its plain learner does, beside the routed
+        episodes, so that it learns the values of its own actions in the states the experts take over elsewhere;
+        0 (the paper's) routes every episode. Episodes are handed out by :func:`runs_alone`, so with ``n_envs``
+        a multiple of ``1 / nsr_team_fraction`` the same envs always run alone (0.5 of 4 envs: envs 1 and 3),
+        and with one env its episodes alternate. The routed fraction counts their steps as the team's
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
@@ -180,7 +192,7 @@ class NSRValueTransfer(RoutedTeam):
         imitation_coef: float | Schedule = 1.0,
         expert_margin: float = 0.8,
         nsr_routed_fraction: float | Schedule | None = None,
-        nsr_team_envs: int = 0,
+        nsr_team_fraction: float = 0.0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -198,7 +210,7 @@ class NSRValueTransfer(RoutedTeam):
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
         check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps, imitation_coef=imitation_coef,
-                     expert_margin=expert_margin)  # fmt: skip
+                     expert_margin=expert_margin, nsr_team_fraction=nsr_team_fraction)  # fmt: skip
         if nsr_patience is not None:
             check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
         if nsr_routed_fraction is not None:
@@ -215,7 +227,9 @@ class NSRValueTransfer(RoutedTeam):
         self.imitation_coef = imitation_coef
         self.expert_margin = expert_margin
         self.nsr_routed_fraction = nsr_routed_fraction
-        self.nsr_team_envs = nsr_team_envs
+        self.nsr_team_fraction = nsr_team_fraction
+        #: with nsr_team_fraction: each training env's episodes finished since the NSR phase (saved with the model)
+        self.nsr_team_episodes: np.ndarray | None = None
         #: with nsr_routed_fraction: the routing rule's D on the NSR phase's states, sorted (saved with the model)
         self.nsr_phase_distances: np.ndarray | None = None
         self.nsr_bootstrap = nsr_bootstrap
@@ -271,8 +285,9 @@ class NSRValueTransfer(RoutedTeam):
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        if not 0 <= self.nsr_team_envs < self.n_envs:
-            raise ValueError(f"nsr_team_envs must leave at least one of the {self.n_envs} envs routed, got {self.nsr_team_envs}")
+        team_envs = self.__dict__.pop("nsr_team_envs", None)  # a model saved before nsr_team_fraction
+        if team_envs:
+            self.nsr_team_fraction = team_envs / self.n_envs
         fit_keys = ("n_epochs", "batch_size", "learning_rate")
         # The NSR networks read views the way the team's agent networks read observations.
         extractor = self.policy_kwargs.get("features_extractor_class") or self.policy_class.default_features_extractor_class
@@ -364,8 +379,19 @@ class NSRValueTransfer(RoutedTeam):
                 self._fit_nsr()
             self.configure_router(self.env)
         super()._enter_phase(phase)
-        if phase == "learn" and self.nsr_team_envs:
-            self.env.env_method("set_mode", TEAM, indices=range(self.n_envs - self.nsr_team_envs, self.n_envs))
+        if phase == "learn" and self.nsr_team_fraction > 0:
+            if self.nsr_team_episodes is None or len(self.nsr_team_episodes) != self.n_envs:
+                self.nsr_team_episodes = np.zeros(self.n_envs, dtype=np.int64)
+            self._env_modes = [ROUTE] * self.n_envs
+            self._hand_out_episodes(range(self.n_envs))
+
+    def _hand_out_episodes(self, indices: Any) -> None:
+        """Put each env of ``indices`` in the mode its next episode has (:func:`runs_alone`)."""
+        for i in indices:
+            mode = TEAM if runs_alone(int(self.nsr_team_episodes[i]) * self.n_envs + i, self.nsr_team_fraction) else ROUTE
+            if mode != self._env_modes[i]:
+                self.env.env_method("set_mode", mode, indices=[i])
+                self._env_modes[i] = mode
 
     def _nsr_phase_reset_options(self) -> dict[str, Any]:
         if self.nsr_reset_options is not None:
@@ -445,6 +471,9 @@ class NSRValueTransfer(RoutedTeam):
             self._nsr_collector.add(dones, infos)
             self._last_obs = new_obs  # the team neither stores nor learns from the NSR phase
             return
+        if self.nsr_team_fraction > 0 and dones.any():
+            self.nsr_team_episodes += dones
+            self._hand_out_episodes(np.flatnonzero(dones))
         for info in infos:
             self._routed.append(info[keys.ROUTED])
             self.routed_agent_steps += int(np.sum(info[keys.ROUTED]))
@@ -471,7 +500,8 @@ class NSRValueTransfer(RoutedTeam):
 
     # ------------------------------------------------------------------------------------------- saving
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_margin_losses", "_routers_tau"]
+        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_margin_losses", "_routers_tau",
+                "_env_modes"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
