@@ -1,6 +1,7 @@
 """The zoo's commands, run as the user runs them (subprocesses, like rl-baselines3-zoo's tests/test_train.py),
 in temporary log folders, with budgets of a few hundred steps."""
 
+import csv
 import hashlib
 import math
 import os
@@ -23,6 +24,8 @@ from optuna.trial import TrialState
 from PIL import Image, ImageSequence
 from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
 
 import sb3_nsr  # noqa: F401
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
@@ -32,6 +35,7 @@ from zoo import registry
 from zoo.callbacks import ExpertAgreementCallback, RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
 from zoo.exp_manager import ExperimentManager
 from zoo.train import get_parser
+from wrappers.info_keys import TEAM
 
 ROOT = Path(__file__).resolve().parents[1]
 CLASSES = {"dqn": DQN, "vdn": VDN, "qmix": QMIX, "nsr_vdn": NSRVDN, "nsr_qmix": NSRQMIX, "dvft_vdn": DVFTVDN, "dvft_qmix": DVFTQMIX}
@@ -329,7 +333,9 @@ def test_transfer_train_log_layout(transfer_log, algo):
     model = CLASSES[algo].load(run / f"{env_id}.zip")
     assert type(model) is CLASSES[algo] and model.num_timesteps == 400 and model.learning_starts == 50
     assert type(CLASSES[algo].load(run / "best_model.zip")) is CLASSES[algo]
-    if algo.startswith("nsr"):
+    if algo.startswith("nsr"):  # evaluated twice: under the router and as the team alone
+        assert list(np.load(run / "team_alone" / "evaluations.npz")["timesteps"]) == [200, 400]
+        assert type(CLASSES[algo].load(run / "team_alone" / "best_model.zip")) is CLASSES[algo]
         assert model.nsr_fitted and model.nsr_steps == 200
         assert config["nsr_steps"] == 200 and config["delta"] == 0.8
         if algo == "nsr_vdn":  # the command line's values over the yaml's
@@ -384,6 +390,10 @@ def test_enjoy_nsr_qmix(transfer_log):
     assert "Router: mode 'route', tau 1.0, rule 'joint'" in result.stdout
     episodes = [line for line in result.stdout.splitlines() if line.startswith("Episode ")]
     assert len(episodes) == 1 and "length 50" in episodes[0]
+    alone = zoo("zoo.enjoy", "--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-f", transfer_log, "-n", 60, "--no-render",
+                "--team-alone")  # fmt: skip
+    assert alone.returncode == 0, alone.stderr
+    assert "Router: mode 'team', tau 1.0, rule 'joint'" in alone.stdout
 
 
 def test_optimize_nsr_qmix(tmp_path):
@@ -633,9 +643,6 @@ def test_throughput_runs_this_checkouts_nsr_learner_with_the_papers_phase():
 
 
 def test_team_alone_evaluation_turns_routing_off(tmp_path):
-    from stable_baselines3.common.evaluation import evaluate_policy
-
-    from wrappers.info_keys import TEAM
     from zoo.runs import team_returns
 
     def router_env(seed):
@@ -647,14 +654,42 @@ def test_team_alone_evaluation_turns_routing_off(tmp_path):
     routed_env, alone_env = router_env(10_000), router_env(10_000)
     routed = RoutedEvalCallback(routed_env, n_eval_episodes=1, eval_freq=500, log_path=str(tmp_path / "routed"))
     alone = TeamAloneEvalCallback(alone_env, n_eval_episodes=1, eval_freq=500, log_path=str(tmp_path / "alone"))
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
     model.learn(1000, callback=[routed, alone])
     assert routed_env.get_attr("mode") == ["route"] and alone_env.get_attr("mode") == [TEAM]
+    with open(tmp_path / "log" / "progress.csv") as f:
+        rows = [row for row in csv.DictReader(f) if row["eval/team_alone_mean_reward"]]
+    # Both evaluations reach the logger (TensorBoard), each under its own key.
+    assert float(rows[-1]["eval/team_alone_mean_reward"]) == alone.last_mean_reward
+    assert any(row["eval/mean_reward"] for row in csv.DictReader(open(tmp_path / "log" / "progress.csv")))
     assert routed.last_mean_reward == team_returns("GridWorldMap1-v0", "experts", n_episodes=1)[0]
     team_env = router_env(0)
     team_env.env_method("set_mode", TEAM)
     assert alone.last_mean_reward == evaluate_policy(model, team_env, n_eval_episodes=1)[0]
     assert alone.last_mean_reward != routed.last_mean_reward
     assert len(np.load(tmp_path / "alone" / "evaluations.npz")["timesteps"]) == 2
+
+
+@pytest.mark.parametrize("objective", ["team_alone", "routed"])
+def test_a_trial_of_an_nsr_learner_reports_its_objective(objective):
+    from zoo.callbacks import TrialEvalCallback
+
+    def router_env(seed):
+        return make_vec_env("GridWorldMap1-v0", n_envs=1, seed=seed, wrapper_class=expert_router)
+
+    # As above: the routed team deadlocks with its experts, the team alone does not.
+    model = NSRVDN("MlpPolicy", router_env(0), nsr_tau=1e9, nsr_steps=300, learning_starts=100, seed=0,
+                   nsr_kwargs=dict(n_epochs=2, net_arch=[8]))  # fmt: skip
+    trial = optuna.create_study(direction="maximize").ask()
+    evaluation = TrialEvalCallback(router_env(10_000), trial, n_eval_episodes=1, eval_freq=1000,
+                                   team_alone=objective == "team_alone")  # fmt: skip
+    model.learn(1000, callback=evaluation)
+    team_env = router_env(10_000)
+    model.configure_router(team_env)  # routed
+    if objective == "team_alone":
+        team_env.env_method("set_mode", TEAM)
+    assert evaluation.last_mean_reward == evaluate_policy(model, team_env, n_eval_episodes=1)[0]
+    assert trial.storage.get_trial(trial._trial_id).intermediate_values == {1: evaluation.last_mean_reward}
 
 
 def test_the_routing_log_counts_each_interval_of_the_learning_phase(tmp_path):

@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from zoo import transfer_metrics
+from zoo.callbacks import TEAM_ALONE
 from zoo.runs import shipped_run, team_returns
 
 FAMILIES = {"VDN": ("vdn", "dvft_vdn", "nsr_vdn"), "QMIX": ("qmix", "dvft_qmix", "nsr_qmix")}
@@ -77,8 +78,6 @@ N_EVALUATIONS = 20
 FINAL_EVALUATIONS = 3
 #: The jump start is read at this fraction of the budget: just after the 10,000-step NSR / pre-training phase.
 JUMP_START = 0.15
-#: Folder, in an NSR learner's run, of the evaluations of its team alone (router off).
-TEAM_ALONE = "team_alone"
 #: File, in an NSR learner's run, of its routed fraction and tau at every evaluation (:class:`zoo.callbacks.RoutingLogCallback`).
 ROUTING = "routing.npz"
 

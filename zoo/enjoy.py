@@ -1,6 +1,7 @@
 """Play a trained agent greedily, the rl-baselines3-zoo way; print each episode, optionally record a GIF.
 
     python -m zoo.enjoy --algo vdn --env GridWorldMap1-v0 -f logs --exp-id 0 -n 500 --gif doorway.gif
+    python -m zoo.enjoy --algo nsr_qmix --env GridWorldMap1-v0 --team-alone   # the team without its experts
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from sb3_nsr.envs.opponents import use_expert_dir
+from wrappers.info_keys import TEAM
 from zoo.hyperparams import UsageError
 from zoo.train import Parser, StoreDict
 from zoo.user_tasks import add_task_arguments, import_task_modules
@@ -32,6 +34,8 @@ def get_parser() -> Parser:
     add("--gif", default=None, help="write the frames (render_mode='rgb_array') to this GIF file")
     add("--seed", type=int, default=0, help="seed of the first reset")
     add("--no-render", action="store_true", default=False, help="do not render")
+    add("--team-alone", action="store_true", default=False, help="an NSR learner's team without its experts "
+        "(router off): what is deployed without them (default: the routed policy, as trained and evaluated)")
     add("--env-kwargs", nargs="+", action=StoreDict, help="keyword arguments of gym.make (k:v ...), over config.yml's")
     add("--device", default="auto", help="PyTorch device")
     add("--expert-dir", default=None, help="folder of the experts and opponents (default: the shipped sb3_nsr/pretrained)")
@@ -97,6 +101,8 @@ def play(args: Any) -> list[tuple[float, int]]:
     if hasattr(model, "configure_router"):  # NSR-VFT: play the routed policy, as in training and evaluation
         try:
             model.configure_router(EnvMethods(env))
+            if args.team_alone:
+                env.get_wrapper_attr("set_mode")(TEAM)
             mode = env.get_wrapper_attr("mode")
         except Exception as exc:  # no NSRRouter in the config's env_wrapper
             raise UsageError(f"cannot route {str(path)!r} on {args.env} (env_wrapper {config.get('env_wrapper')!r}): {exc}") from None

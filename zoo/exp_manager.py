@@ -28,7 +28,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_nsr.registration import policy_ids
 from zoo import hyperparams as hp
-from zoo.callbacks import RoutedEvalCallback, TrialEvalCallback
+from zoo.callbacks import TEAM_ALONE, RoutedEvalCallback, TeamAloneEvalCallback, TrialEvalCallback
 from zoo.hyperparams import UsageError
 from zoo.hyperparams_opt import merge
 from zoo.registry import ALGOS, AlgoEntry
@@ -240,14 +240,21 @@ class ExperimentManager:
                 save_freq=max(args.save_freq // self.n_envs, 1), save_path=str(save_path), name_prefix="rl_model",
                 save_replay_buffer=args.save_replay_buffer, verbose=args.verbose,
             ))  # fmt: skip
-        eval_env = None
         if args.eval_freq > 0:
             eval_env = self.create_envs(args.n_eval_envs, eval_env=True)
             # NSR models: the eval env's routers get the model's NSR networks and route mode before each evaluation.
+            eval_freq = max(args.eval_freq // self.n_envs, 1)
             callbacks.append(RoutedEvalCallback(
-                eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // self.n_envs, 1),
+                eval_env, n_eval_episodes=args.eval_episodes, eval_freq=eval_freq,
                 best_model_save_path=str(save_path), log_path=str(save_path), deterministic=True, verbose=args.verbose,
             ))  # fmt: skip
+            if hasattr(model, "configure_router"):  # NSR-VFT: also what a user deploys, the team without its experts
+                team_eval_env = self.create_envs(args.n_eval_envs, eval_env=True)
+                callbacks.append(TeamAloneEvalCallback(
+                    team_eval_env, n_eval_episodes=args.eval_episodes, eval_freq=eval_freq,
+                    best_model_save_path=str(save_path / TEAM_ALONE), log_path=str(save_path / TEAM_ALONE),
+                    deterministic=True, verbose=args.verbose,
+                ))  # fmt: skip
         remaining = self.n_timesteps - model.num_timesteps if resume else self.n_timesteps
         if resume:
             print(f"Continuing {args.trained_agent} from step {model.num_timesteps}: {max(remaining, 0)} steps to go")
@@ -260,9 +267,8 @@ class ExperimentManager:
             model.save(save_path / self.env_id)
             if args.save_replay_buffer and hasattr(model, "save_replay_buffer"):
                 model.save_replay_buffer(save_path / "replay_buffer.pkl")
-            env.close()
-            if eval_env is not None:
-                eval_env.close()
+            for opened in [env, *(c.eval_env for c in callbacks if isinstance(c, RoutedEvalCallback))]:
+                opened.close()
         return model
 
     # ------------------------------------------------------------------------------------------- optuna
@@ -283,7 +289,8 @@ class ExperimentManager:
                 hyperparams.pop(key, None)
             envs = [self.create_envs(n_envs), self.create_envs(args.n_eval_envs, eval_env=True)]
             eval_freq = max(self.n_timesteps // args.n_evaluations // n_envs, 1)
-            callback = TrialEvalCallback(envs[1], trial, n_eval_episodes=args.eval_episodes, eval_freq=eval_freq)
+            callback = TrialEvalCallback(envs[1], trial, n_eval_episodes=args.eval_episodes, eval_freq=eval_freq,
+                                         team_alone=args.objective == "team_alone")  # fmt: skip
             kwargs = {**self._model_kwargs(verbose=0, seed=self.seed + trial.number), **hyperparams}
             model = self.entry.algo_class(env=envs[0], **kwargs)
             model.learn(self.n_timesteps, callback=callback)

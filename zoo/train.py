@@ -2,6 +2,9 @@
 
     python -m zoo.train --algo vdn --env GridWorldMap1-v0 -n 50000 --eval-freq 5000
     python -m zoo.train --algo qmix --env GridWorldMap1-v0 -optimize --n-trials 20 -n 20000
+
+The NSR learners are evaluated twice: under their router (``evaluations.npz``) and as their team alone, router
+off (``team_alone/evaluations.npz``, TensorBoard's ``eval/team_alone_mean_reward``).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import sys
 from typing import Any, NoReturn
 
 from sb3_nsr.envs.opponents import use_expert_dir
+from zoo.callbacks import OBJECTIVES
 from zoo.hyperparams import UsageError, parse_cli_value
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
@@ -68,6 +72,8 @@ def get_parser() -> argparse.ArgumentParser:
     add("--pruner", choices=["median", "halving", "none"], default="median", help="Optuna pruner")
     add("--n-startup-trials", type=int, default=10, help="trials before the sampler and pruner start working")
     add("--n-evaluations", type=int, default=20, help="evaluations per trial (reported to the pruner)")
+    add("--objective", choices=OBJECTIVES, default="team_alone", help="what a trial of an NSR learner maximises: "
+        "its team alone, router off (what is deployed without the experts), or the routed policy it trains")
     add("--storage", default=None, help="Optuna storage: a URL (postgresql+psycopg://, sqlite:///), a journal file "
         "in an existing folder, or 'memory' (default: a journal file in the report folder)")
     add("--study-name", default=None, help="study name (default <algo>_<env>)")
