@@ -294,3 +294,29 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
 def test_an_unknown_label_is_refused(tmp_path):
     with pytest.raises(SystemExit):
         benchmark.main(["--suite", "handover", "--labels", "nsr_qmix_lin9", "--out", str(tmp_path)])
+
+
+def test_goals_table_judges_each_nsr_learners_team_alone_by_the_yardstick():
+    # Evaluations at 1,000 .. 6,000 steps; three identical seeds each, so every interval is a point.
+    plain = curves([[0, 0, 0, 10, 10, 10]] * 3, "vdn")
+    dvft = curves([[0, 0, 5, 10, 10, 10]] * 3, "dvft_vdn")
+    routed = curves([[0, 0, 8, 8, 8, 8]] * 3, "nsr_vdn")
+    for result, phase in zip(routed.results, [1_500, 2_000, 1_000]):
+        result["nsr_phase_steps"] = phase
+    alone = curves([[0, 0, 10, 10, 10, 10]] * 3, "nsr_vdn")
+    # The phase of every seed is over after 2,000 steps: the jump start is read at 3,000 (index 2).
+    assert benchmark.after_the_nsr_phase(routed) == 2
+    experiment = Experiment("x", "Figure 0", "GridWorldMap1-v0", 6_000, 1, speed_goal=1.2)
+    lines = benchmark.goals_table(experiment, {"nsr_vdn": routed}, {"nsr_vdn": alone}, floor=0.0,
+                                  baselines={"vdn": plain, "dvft_vdn": dvft}, reps=100)  # fmt: skip
+    assert "the best final IQM of any learner here 10.00, so the threshold is 9.00" in lines[0]
+    (row,) = [line for line in lines if line.startswith("| nsr_vdn ")]
+    cells = row.strip("| ").split(" | ")
+    # 8 against plain's 0 at 3,000; the team alone's final 10 against the better baseline's 10 (plain and DVFT
+    # tie, the first kept); steps to 9: plain 4,000 over the team alone's 3,000.
+    assert cells[2] == "met: 8.00 [8.00, 8.00] (at 3,000)"
+    assert cells[3] == "met: 0.00 [0.00, 0.00] (against vdn)"
+    assert cells[4] == "met: 1.33 [1.33, 1.33]"
+    # A learner without a team-alone curve gets no verdict on the team alone.
+    lines = benchmark.goals_table(experiment, {"nsr_vdn": routed}, {}, 0.0, {"vdn": plain, "dvft_vdn": dvft}, reps=100)
+    assert "no team-alone curve" in lines[-1]

@@ -93,6 +93,7 @@ class Experiment:
     :param variants: ``label -> (algo, overrides)``; by default every algorithm with its shipped hyperparameters
     :param nsr_base: what the NSR runs' overrides start from: the paper's NSR-VFT, at the yaml entry's tau unless
         it holds ``nsr_tau``
+    :param speed_goal: the time ratio (plain over the team alone) the speed goal asks for on this task
     """
 
     name: str
@@ -102,6 +103,7 @@ class Experiment:
     n_eval_episodes: int
     variants: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=lambda: {a: (a, {}) for a in ALL_ALGOS})
     nsr_base: dict[str, Any] = field(default_factory=lambda: PAPER_NSR_VFT)
+    speed_goal: float = 2.0
 
 
 def tau_label(algo: str, tau: float) -> str:
@@ -166,20 +168,23 @@ PAPER_TAU_1 = {**PAPER_NSR_VFT, "nsr_tau": 1.0}
 
 SUITES: dict[str, tuple[Experiment, ...]] = {
     "paper": (
-        Experiment("grid_map1", "Figure 7(a-b)", "GridWorldMap1-v0", 100_000, 1),
+        Experiment("grid_map1", "Figure 7(a-b)", "GridWorldMap1-v0", 100_000, 1, speed_goal=3.0),
         Experiment("predator_prey", "Figure 7(e-f)", "PredatorPrey-v0", 100_000, 10, nsr_base=PAPER_TAU_1),
         Experiment("tau", "Figure 7(g-h)", "PredatorPrey-v0", 100_000, 10,
                    {tau_label(a, t): (a, {"nsr_tau": t}) for a in ("nsr_vdn", "nsr_qmix") for t in PAPER_TAUS}),
-        Experiment("pacman", "Figure 8", "PacMan-v0", 100_000, 10, nsr_base=PAPER_TAU_1),
-        Experiment("grid_map2", "Figure 7(c-d)", "GridWorldMap2-v0", 200_000, 1),
+        Experiment("pacman", "Figure 8", "PacMan-v0", 100_000, 10, nsr_base=PAPER_TAU_1, speed_goal=1.0),
+        Experiment("grid_map2", "Figure 7(c-d)", "GridWorldMap2-v0", 200_000, 1, speed_goal=3.0),
     ),
     # Read against the paper suite's folder (--threshold-from): its learners are the baselines.
     "handover": (
         Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10, handover_variants(7.0)),
-        Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10, handover_variants(1.0)),
+        Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10, handover_variants(1.0),
+                   speed_goal=1.0),
         # The grid worlds' shipped NSR learners, whose phase ends early, with their teams alone evaluated too.
-        Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1, EARLY_NSR_PHASE),
-        Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1, EARLY_NSR_PHASE),
+        Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1, EARLY_NSR_PHASE,
+                   speed_goal=3.0),
+        Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1, EARLY_NSR_PHASE,
+                   speed_goal=3.0),
     ),
 }  # fmt: skip
 #: ``--budget small``: every run this long, with phases and learning starts to match.
@@ -594,6 +599,69 @@ def metrics_table(
     ]  # fmt: skip
 
 
+def after_the_nsr_phase(curves: Curves) -> int:
+    """The first evaluation after every seed's NSR phase (the jump start of the yardstick)."""
+    phase = max(int(r.get("nsr_phase_steps") or 0) for r in curves.results)
+    return int(np.searchsorted(curves.timesteps, phase, side="right"))
+
+
+def goals_table(
+    experiment: Experiment,
+    curves: dict[str, Curves],
+    team_alone: dict[str, Curves],
+    floor: float,
+    baselines: dict[str, Curves] | None = None,
+    reps: int = transfer_metrics.REPS,
+) -> list[str]:
+    """
+    Every NSR learner with a team-alone curve judged by the one yardstick (:func:`zoo.transfer_metrics.yardstick`):
+    the jump start under its router, the final return and the speed of its team alone.
+
+    :param baselines: plain and DVFT learners where ``curves`` has none (the main suite's, for a variant folder)
+    """
+    everything = {**(baselines or {}), **curves}
+    finals = [transfer_metrics.final_iqm(c.returns, FINAL_EVALUATIONS) for c in [*everything.values(), *team_alone.values()]]
+    best = max(finals)
+    threshold = transfer_metrics.yardstick_threshold(floor, best)
+    rows = []
+    for label, c in curves.items():
+        algo = c.results[0]["algo"]
+        plain, dvft = everything.get(BASELINE[algo]), everything.get(f"dvft_{BASELINE[algo]}")
+        if not algo.startswith("nsr_") or plain is None or dvft is None:
+            continue
+        alone = team_alone.get(label)
+        if alone is None:
+            rows.append(f"| {label} | {len(c.results)} | no team-alone curve (run before it was evaluated) ||||")
+            continue
+        if any(not np.array_equal(x.timesteps, c.timesteps) for x in (plain, dvft, alone)):
+            continue
+        if min(len(c.results), len(plain.results), len(dvft.results)) < MIN_SEEDS_FOR_INTERVALS:
+            rows.append(f"| {label} | {len(c.results)} | fewer than {MIN_SEEDS_FOR_INTERVALS} seeds ||||")
+            continue
+        better = max((plain, dvft), key=lambda b: transfer_metrics.final_iqm(b.returns, FINAL_EVALUATIONS))
+        jump = after_the_nsr_phase(c)
+        verdicts = transfer_metrics.yardstick(c.timesteps, plain.returns, c.returns, alone.returns, better.returns, floor,
+                                              best, jump, experiment.speed_goal, FINAL_EVALUATIONS, reps)  # fmt: skip
+        rows.append(f"| {label} | {len(c.results)} | {verdicts['jump start']} (at {int(c.timesteps[jump]):,}) | "
+                    f"{verdicts['final']} (against {better.results[0]['algo']}) | {verdicts['speed']} |")  # fmt: skip
+    if not rows:
+        return []
+    tolerance = transfer_metrics.FINAL_TOLERANCE * (best - floor)
+    return [
+        f"Goals by the one yardstick (`zoo.transfer_metrics`, docs/design.md): IQMs over seeds [95% intervals]. A "
+        f"random team {floor:.2f}, the best final IQM of any learner here {best:.2f}, so the threshold is "
+        f"{threshold:.2f}. Jump start: under the router, minus the plain learner, at the first evaluation after every "
+        f"seed's NSR phase; met when the whole interval lies above 0. Final: the team alone (router off) minus the "
+        f"better of plain and DVFT; met when the interval's lower end lies above {-tolerance:.2f} (5% of best - "
+        f"random). Speed: the plain learner's steps to the threshold over the team alone's, goal "
+        f"{experiment.speed_goal:g}; a seed that never got there makes the ratio a bound (at least: plain censored; "
+        "at most: the team censored), and both sides censored is not measured.", "",
+        "| run | seeds | jump start | final, team alone | speed, team alone |",
+        "|---|---:|---|---|---|",
+        *rows,
+    ]  # fmt: skip
+
+
 def plot_experiment(
     experiment: Experiment,
     curves: dict[str, Curves],
@@ -718,6 +786,8 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
         table_best = best[0] if best else max(float(c.final.mean()) for c in curves.values())
         metrics = metrics_table(curves, floor, table_best, team_alone, reference)
         lines += ["", *metrics] if metrics else []
+        goals = goals_table(experiment, curves, team_alone, floor, reference)
+        lines += ["", *goals] if goals else []
         rerun = rerun_table(curves, reference, threshold_from)
         lines += ["", *rerun] if rerun else []
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]

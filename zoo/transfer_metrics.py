@@ -149,3 +149,113 @@ def transfer_metrics(
     low, high = intervals["pair"]
     return {name: Estimate(float(points["pair"][i]), float(low[i]), float(high[i]), censored.get(name, False))
             for i, name in enumerate(names)}  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------- the yardstick
+# One yardstick for every table and goal (docs/design.md, "One yardstick"): the user deploys the team alone, so
+# an NSR learner's final return and speed are read on its team-alone curve (router off), and only the jump start,
+# what the experts bring, on the routed one.
+
+#: The threshold lies this far from a random team's return to the best final IQM of any learner on the task.
+THRESHOLD_FRACTION = 0.9
+#: The final return is met when the lower end of its interval lies above minus this share of (best - random).
+FINAL_TOLERANCE = 0.05
+
+
+def yardstick_threshold(floor: float, best: float) -> float:
+    """90% of the way from a random team's mean return (``floor``) to the best final IQM on the task (``best``)."""
+    return floor + THRESHOLD_FRACTION * (best - floor)
+
+
+def final_iqm(returns: np.ndarray, final_points: int = 3) -> float:
+    """The IQM over seeds of each seed's mean of its last ``final_points`` evaluations."""
+    return float(column_iqm(returns[:, -final_points:].mean(axis=1)[:, None])[0])
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """
+    A goal of the yardstick judged: its estimate, and whether it is met (``None``: not measured, the estimate
+    cannot say). ``bound`` says what a censored time ratio is: ``"at least"`` where some seed of the plain
+    learner never reached the threshold (its true steps are more), ``"at most"`` where some seed of the team
+    never did; a ratio with censored seeds on both sides is not measured.
+    """
+
+    estimate: Estimate
+    met: bool | None
+    bound: str = ""
+
+    def __str__(self) -> str:
+        said = {True: "met", False: "not met", None: "not measured"}[self.met]
+        if self.bound == "both":
+            return f"{said} (both sides censored)"
+        return f"{said}: {self.bound + ' ' if self.bound else ''}{self.estimate}"
+
+
+def judge_jump_start(difference: Estimate) -> Verdict:
+    """Met when the whole 95% interval of the IQM difference (routed minus plain, at one step) lies above 0."""
+    return Verdict(difference, difference.low > 0)
+
+
+def judge_final(difference: Estimate, floor: float, best: float) -> Verdict:
+    """Met when the interval's lower end (team alone minus the best of plain and DVFT) lies above
+    ``-FINAL_TOLERANCE * (best - floor)``."""
+    return Verdict(difference, difference.low > -FINAL_TOLERANCE * (best - floor))
+
+
+def judge_speed(ratio: Estimate, plain_censored: bool, team_censored: bool, goal: float) -> Verdict:
+    """
+    The time ratio (plain's steps to the threshold over the team alone's, IQMs) against ``goal``. Exact: met when
+    it is at least the goal. A lower bound (the plain learner censored) is met when it already reaches the
+    goal, and not measured otherwise; an upper bound (the team censored) is not met when it falls short of
+    the goal, and not measured otherwise; both sides censored is never met, not measured.
+    """
+    if plain_censored and team_censored:
+        return Verdict(ratio, None, "both")
+    if plain_censored:
+        return Verdict(ratio, True if ratio.point >= goal else None, "at least")
+    if team_censored:
+        return Verdict(ratio, False if ratio.point < goal else None, "at most")
+    return Verdict(ratio, ratio.point >= goal)
+
+
+def yardstick(
+    timesteps: np.ndarray,
+    plain: np.ndarray,
+    routed: np.ndarray,
+    team_alone: np.ndarray,
+    best_baseline: np.ndarray,
+    floor: float,
+    best: float,
+    jump_index: int,
+    speed_goal: float,
+    final_points: int = 3,
+    reps: int = REPS,
+    seed: int = 0,
+) -> dict[str, Verdict]:
+    """
+    The three goals of an NSR learner on one task, by the one yardstick.
+
+    :param timesteps: the evaluation steps, shared by every curve
+    :param plain: the plain learner's returns, (seeds, evaluations)
+    :param routed: the NSR learner's under its router
+    :param team_alone: its team's, router off
+    :param best_baseline: of plain and DVFT, the one with the higher final IQM
+    :param floor: a random team's mean return
+    :param best: the best final IQM of any learner on the task (the threshold's 100%)
+    :param jump_index: the first evaluation after the NSR phase (of every seed)
+    :param speed_goal: the time ratio the speed goal asks for
+    :return: ``"jump start"``, ``"final"`` and ``"speed"``
+    """
+    threshold = yardstick_threshold(floor, best)
+    common = dict(floor=floor, best=best, threshold=threshold, jump_index=jump_index, final_points=final_points,
+                  reps=reps, seed=seed)  # fmt: skip
+    against_plain = transfer_metrics(timesteps, plain, routed, transfer_final=team_alone, **common)
+    alone = transfer_metrics(timesteps, plain, team_alone, **common)
+    against_best = transfer_metrics(timesteps, best_baseline, team_alone, **common)
+    return {
+        "jump start": judge_jump_start(against_plain["jump start"]),
+        "final": judge_final(against_best["final return difference"], floor, best),
+        "speed": judge_speed(alone["time ratio"], alone["plain steps to threshold"].censored,
+                             alone["steps to threshold"].censored, speed_goal),  # fmt: skip
+    }
