@@ -20,7 +20,7 @@ import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.transfer import NSRCollector, NSRModel, expert_router, n_step_returns, nsr_distance
-from sb3_nsr.transfer.nsr_vft import runs_alone
+from sb3_nsr.transfer.nsr_vft import large_margin_loss, q_filter, runs_alone
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
 from wrappers import NSRRouter
 from wrappers.info_keys import EXECUTED_ACTION
@@ -952,6 +952,46 @@ def test_large_margin_loss_by_hand():
     loss = large_margin_loss(values, actions, routed, margin=0.8)
     assert loss.item() == pytest.approx((1.8 + 0.3 + 0.0) / 3)
     assert large_margin_loss(values, actions, th.zeros(2, 2), margin=0.8).item() == 0.0  # nothing routed
+
+
+def test_q_filter_and_the_filtered_margin_by_hand():
+    # The critic's (target network's) values: agent 0 of transition 0 values the expert's action 0 best (2 >= 1, 0);
+    # agent 1 values action 2 above the expert's 0 (3 > 1): that pair is the team's. Transition 1: agent 0 ties
+    # (1 = 1: kept), agent 1 was not routed (its own action).
+    critic = th.tensor([[[2.0, 1.0, 0.0], [1.0, 0.0, 3.0]],
+                        [[1.0, 1.0, 0.0], [0.0, 5.0, 0.0]]])  # fmt: skip
+    actions = th.tensor([[0, 0], [0, 1]])
+    routed = th.tensor([[1.0, 1.0], [1.0, 0.0]])
+    kept = q_filter(critic, actions, routed)
+    assert kept.tolist() == [[1.0, 0.0], [1.0, 0.0]]
+    # The margin over the kept pairs only, on the online values: pair (0, 0): max(1, 2 + 0.8, 0.5 + 0.8) - 1 = 1.8;
+    # pair (1, 0): max(0, 9.8, 0.8) - 0 = 9.8; the dropped pair (0, 1), whose gap would be 0.3, counts for nothing.
+    online = th.tensor([[[1.0, 2.0, 0.5], [3.0, 1.0, 2.5]],
+                        [[0.0, 9.0, 0.0], [3.0, 1.0, 2.0]]])  # fmt: skip
+    assert large_margin_loss(online, actions, kept, margin=0.8).item() == pytest.approx((1.8 + 9.8) / 2)
+
+
+def test_the_q_filtered_margin_lets_go_where_the_critic_prefers_another_action():
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
+                   imitation_coef=1.0, imitation_q_filter=True, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
+                   **dict(SMALL, learning_starts=100))  # fmt: skip
+    model.learn(300)
+    th.manual_seed(0)
+    batch = model.replay_buffer.sample(32)
+    with th.no_grad():
+        online = model.q_net(batch.observations["obs"])
+        kept = q_filter(model.q_net_target(batch.observations["obs"]), batch.actions, batch.routed)
+        filtered = large_margin_loss(online, batch.actions, kept, model.expert_margin)
+    # Every step routed, so the filter alone decides which pairs keep the margin, and it drops some of them.
+    assert batch.routed.all() and 0 < kept.sum() < batch.routed.sum()
+    model.imitation_q_filter = False
+    unfiltered = model.compute_loss(batch).item()
+    model.imitation_q_filter = True
+    assert model.compute_loss(batch).item() != pytest.approx(unfiltered)
+    model.imitation_coef = 0.0
+    td = model.compute_loss(batch).item()
+    model.imitation_coef = 1.0
+    assert model.compute_loss(batch).item() == pytest.approx(td + filtered.item(), rel=1e-6)
 
 
 def test_the_buffer_keeps_which_agents_were_routed():

@@ -51,6 +51,22 @@ def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> 
     return float(sorted_distances[count - 1]) if count > 0 else 0.0
 
 
+def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) -> th.Tensor:
+    """
+    The Q-filter (Nair et al., "Overcoming Exploration in Reinforcement Learning with Demonstrations", ICRA 2018)
+    on the routed pairs: keep an (agent, transition) pair for the margin only where the team's own critic values
+    the expert's action there at least as high as any other action. Where the critic has learned that another
+    action does better, the margin lets go and the team's values decide: the team takes that state over.
+
+    :param critic_values: the critic's ``q_i(o_i, .)`` (the target network's), (batch, n_agents, n_actions)
+    :param actions: the executed (the experts') actions, (batch, n_agents)
+    :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
+    :return: ``routed`` with the pairs the critic disagrees on set to 0
+    """
+    expert_value = critic_values.gather(2, actions.long().unsqueeze(2)).squeeze(2)
+    return routed * (expert_value >= critic_values.max(dim=2).values).to(routed.dtype)
+
+
 def runs_alone(slot: int, fraction: float) -> bool:
     """
     Whether the team runs episode slot ``slot`` without the router (``nsr_team_fraction``). Slots are numbered
@@ -132,6 +148,10 @@ class NSRValueTransfer(RoutedTeam):
         that the TD loss alone decides the team's actions by the end, also in the states the experts acted in).
         Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
+    :param imitation_q_filter: apply the margin only where the team's own critic (the target network) values the
+        expert's action at least as high as every other (:func:`q_filter`, Nair et al. 2018), an extension: the
+        team takes a state over, as far as the margin goes, once its own values say another action does better
+        there, so that the margin cannot hold it at its experts' level where they are wrong
     :param nsr_patience: the NSR phase ends once it has learned enough (an extension, measured on the grid
         worlds in ``BENCHMARKS.md``; ``None`` for the paper's fixed phase of ``nsr_steps``): every
         ``nsr_check_freq`` env steps the NSR networks are fitted further (``nsr_kwargs``' fit, on from the last
@@ -191,6 +211,7 @@ class NSRValueTransfer(RoutedTeam):
         nsr_bootstrap: str = "executed",
         imitation_coef: float | Schedule = 1.0,
         expert_margin: float = 0.8,
+        imitation_q_filter: bool = False,
         nsr_routed_fraction: float | Schedule | None = None,
         nsr_team_fraction: float = 0.0,
         stats_window_size: int = 100,
@@ -226,6 +247,7 @@ class NSRValueTransfer(RoutedTeam):
                 raise ValueError(f"{needs} needs a RoutedDictReplayBuffer, got {replay_buffer_class.__name__}")
         self.imitation_coef = imitation_coef
         self.expert_margin = expert_margin
+        self.imitation_q_filter = imitation_q_filter
         self.nsr_routed_fraction = nsr_routed_fraction
         self.nsr_team_fraction = nsr_team_fraction
         #: with nsr_team_fraction: each training env's episodes finished since the NSR phase (saved with the model)
@@ -301,6 +323,7 @@ class NSRValueTransfer(RoutedTeam):
         self._routed: list[np.ndarray] = []
         self._distances: list[np.ndarray] = []
         self._margin_losses: list[float] = []
+        self._filtered: list[float] = []  # with imitation_q_filter: of each batch's routed pairs, the share kept
         self._routers_tau: float | None = None  # the tau the training env's routers hold
 
     @property
@@ -447,7 +470,12 @@ class NSRValueTransfer(RoutedTeam):
         loss = LOSSES[self.loss](self.q_net.mix(chosen, observations["state"]), target)
         coef = self.current_imitation_coef
         if coef > 0:
-            margin = large_margin_loss(agent_values, replay_data.actions, replay_data.routed, self.expert_margin)
+            routed = replay_data.routed
+            if self.imitation_q_filter:
+                with th.no_grad():
+                    routed = q_filter(self.q_net_target(observations["obs"]), replay_data.actions, routed)
+                self._filtered.append((routed.sum() / replay_data.routed.sum().clamp(min=1.0)).item())
+            margin = large_margin_loss(agent_values, replay_data.actions, routed, self.expert_margin)
             self._margin_losses.append(margin.item())
             loss = loss + coef * margin
         return loss
@@ -495,13 +523,15 @@ class NSRValueTransfer(RoutedTeam):
         if self._margin_losses:
             self.logger.record("train/imitation_loss", float(np.mean(self._margin_losses)))
             self.logger.record("train/imitation_coef", self.current_imitation_coef)
-        self._routed, self._distances, self._margin_losses = [], [], []
+        if self._filtered:
+            self.logger.record("train/imitation_kept_fraction", float(np.mean(self._filtered)))
+        self._routed, self._distances, self._margin_losses, self._filtered = [], [], [], []
         super().dump_logs()
 
     # ------------------------------------------------------------------------------------------- saving
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_margin_losses", "_routers_tau",
-                "_env_modes"]
+                "_env_modes", "_filtered"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
