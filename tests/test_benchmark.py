@@ -265,8 +265,13 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 36 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert len(jobs) == 40 and {job.algo for job in jobs} == {"nsr_qmix"}
     paper = benchmark.PAPER_NSR_VFT
+    # The scale-free candidate: the same keys on every task, the executed bootstrap even where the entry is greedy.
+    for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):
+        candidate = overrides[experiment, "nsr_qmix_scale_free_q_filter"]
+        assert candidate == {**paper, **benchmark.SCALE_FREE_Q_FILTER, "n_timesteps": candidate["n_timesteps"]}
+    assert overrides["predator_prey", "nsr_qmix_scale_free_q_filter"]["nsr_bootstrap"] == "executed"
     assert overrides["grid_map2", "nsr_qmix_early"] == {**paper, "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
     assert overrides["grid_map1", "nsr_qmix_early_imitation_team_envs"] == {

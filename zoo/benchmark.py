@@ -163,6 +163,14 @@ EARLY_NSR_PHASE = {
     for envs_suffix, envs in (("", {}), ("_team_envs", {"nsr_team_fraction": 0.5}))
 }
 
+#: A candidate for issue 30's one default, the same keys on every task and none in reward units: tau from a routed
+#: fraction of the NSR phase's states held for the first sixth of the budget and then decaying, the early phase,
+#: half the training episodes the team's own, and the margin only where the team's own critic values the
+#: expert's action best (the Q-filter), with the classes' executed bootstrap.
+SCALE_FREE_Q_FILTER = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_fraction": 0.5,
+                       "imitation_coef": 1.0, "imitation_q_filter": True, "nsr_bootstrap": "executed"}  # fmt: skip
+SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for algo in ("nsr_vdn", "nsr_qmix")}
+
 #: The paper's tau on predator-prey and Pac-Man, whose yaml entries ship the routed fraction instead.
 PAPER_TAU_1 = {**PAPER_NSR_VFT, "nsr_tau": 1.0}
 
@@ -177,14 +185,15 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
     ),
     # Read against the paper suite's folder (--threshold-from): its learners are the baselines.
     "handover": (
-        Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10, handover_variants(7.0)),
-        Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10, handover_variants(1.0),
-                   speed_goal=1.0),
+        Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10,
+                   {**handover_variants(7.0), **SCALE_FREE}),
+        Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10,
+                   {**handover_variants(1.0), **SCALE_FREE}, speed_goal=1.0),
         # The grid worlds' shipped NSR learners, whose phase ends early, with their teams alone evaluated too.
-        Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1, EARLY_NSR_PHASE,
-                   speed_goal=3.0),
-        Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1, EARLY_NSR_PHASE,
-                   speed_goal=3.0),
+        Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1,
+                   {**EARLY_NSR_PHASE, **SCALE_FREE}, speed_goal=3.0),
+        Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1,
+                   {**EARLY_NSR_PHASE, **SCALE_FREE}, speed_goal=3.0),
     ),
 }  # fmt: skip
 #: ``--budget small``: every run this long, with phases and learning starts to match.
