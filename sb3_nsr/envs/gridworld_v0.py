@@ -22,7 +22,9 @@ Everything outside the layout counts as wall, so a layout needs no outer border 
 Shipped maps (:data:`MAPS`), robot 1 goes top-left -> bottom-right, robot 2 top-right -> bottom-left:
 
 * ``"map1"``: 7 x 11 cells with the border, two 5 x 4 rooms, doorway at (3, 5); shortest path 12 steps each;
-* ``"map2"``: 9 x 15 cells with the border, two 7 x 6 rooms, doorway at (4, 7); shortest path 18 steps each.
+* ``"map2"``: 9 x 15 cells with the border, two 7 x 6 rooms, doorway at (4, 7); shortest path 18 steps each;
+* ``"corridor"``: 5 x 5 with the border, two one-cell-wide rooms of 3 cells, doorway at (2, 2); shortest path 4
+  steps each, and the experts alone collide at the doorway at every step (a deadlock test, not a team id).
 
 **Actions** (``Discrete(5)``, the same for both robots): 0 North (row - 1), 1 South (row + 1), 2 East
 (column + 1), 3 West (column - 1), 4 Stop. A move into a wall (or off the layout) leaves the robot where it is.
@@ -117,6 +119,15 @@ GOAL_REWARD = 10.0
 COLLISION_REWARD = -10.0
 
 MAPS: dict[str, str] = {
+    # The deadlock test map: two one-cell-wide rooms, both robots next to the doorway after one step; alone, each
+    # robot's expert walks in at once, so together they collide at every step (tests/test_deadlock.py).
+    "corridor": """
+        #####
+        #1#2#
+        #.D.#
+        #b#a#
+        #####
+    """,
     "map1": """
         ###########
         #1...#...2#
@@ -138,7 +149,7 @@ MAPS: dict[str, str] = {
         ###############
     """,
 }
-DEFAULT_MAX_CYCLES: dict[str, int] = {"map1": 50, "map2": 100}
+DEFAULT_MAX_CYCLES: dict[str, int] = {"map1": 50, "map2": 100, "corridor": 16}
 
 CELL_PIXELS = 16
 # Longest side of the "human" window, at most: the frame is scaled up by a whole factor, so cells stay sharp.
@@ -253,6 +264,35 @@ def shortest_path_length(layout_or_env: str | Layout | GridWorldEnv, start: Cell
     if length < 0:
         raise ValueError(f"There is no path from {start} to {goal}")
     return length
+
+
+class OptimalExpert:
+    """
+    A robot's exact optimal q-values in its one-robot source task, an expert that needs no training (for tests
+    and probes; the router takes any such callable). Entering the goal pays 10 and nothing else pays, so
+    ``q(s, a) = 10 gamma^d(s')``, ``d`` the BFS distance to the goal of the cell the move leads to (a move into a
+    wall leaves the robot where it is).
+
+    :param layout_or_env: a map name, a layout text, a :class:`Layout` or an env
+    :param robot: whose goal
+    :param gamma: the discount of the values
+    """
+
+    def __init__(self, layout_or_env: str | Layout | GridWorldEnv, robot: str, gamma: float) -> None:
+        layout = _as_layout(layout_or_env)
+        self.distances = bfs_distances(layout.walls, layout.goals[robot])
+        self.gamma = gamma
+
+    def __call__(self, views: np.ndarray) -> np.ndarray:
+        """A batch of local views ``(n, 3, H, W)`` -> q-values ``(n, 5)``."""
+        q_values = np.zeros((len(views), len(MOVES)))
+        for n, view in enumerate(views):
+            row, col = np.argwhere(view[1] > 0)[0]  # channel 1: the robot's own cell
+            for action, (d_row, d_col) in enumerate(MOVES):
+                cell = (row + d_row, col + d_col)
+                distance = self.distances[cell] if self.distances[cell] >= 0 else self.distances[row, col]
+                q_values[n, action] = 10.0 * self.gamma**distance
+        return q_values
 
 
 def _as_layout(layout_or_env: str | Layout | GridWorldEnv) -> Layout:

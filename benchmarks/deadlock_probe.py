@@ -1,0 +1,130 @@
+"""The deadlock corridor (issue 30, item 4): does an NSR learner hand the states where its experts block each
+other to the team, and does the team alone then solve the task?
+
+``gridworld_v0.MAPS["corridor"]`` with exact experts (``gridworld_v0.OptimalExpert``): alone they collide at the
+doorway at every step. Each run trains one learner for ``--steps`` steps and records the team alone's greedy
+return (router off; 20 is solved), and, for the NSR learners, the fraction of the 8 states before either robot
+has crossed that the router hands to the experts, at every ``--check-every`` steps after the NSR phase.
+
+    python benchmarks/deadlock_probe.py --seeds 0 1 2 3 4 --steps 20000 --out benchmarks/deadlock
+
+One row per run is appended to ``<out>/results.csv`` as it ends; a rerun skips the rows already there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+CORRIDOR_ID = "DeadlockCorridor-v0"
+#: The learners: plain QMIX, NSR-QMIX with the classes' defaults, and the scale-free candidate of zoo.benchmark.
+VARIANTS = ("qmix", "nsr_qmix_default", "nsr_qmix_scale_free_q_filter")
+COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "routed_fraction",
+           "routed_before_crossing_first", "routed_before_crossing_last")  # fmt: skip
+LEFT, RIGHT = [(1, 1), (2, 1), (3, 1)], [(1, 3), (2, 3), (3, 3)]
+
+
+def corridor_env(seed: int, n_envs: int, routed: bool):
+    import sb3_nsr
+    from sb3_nsr.envs import gridworld_v0
+    from stable_baselines3.common.env_util import make_vec_env
+    from wrappers import NSRRouter
+
+    if CORRIDOR_ID not in sb3_nsr.team_tasks():
+        sb3_nsr.register_layout(CORRIDOR_ID.removesuffix("-v0"), gridworld_v0.MAPS["corridor"])
+    if not routed:
+        return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed)
+    experts = [gridworld_v0.OptimalExpert("corridor", robot, 0.95) for robot in gridworld_v0.ROBOTS]
+    return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed, wrapper_class=NSRRouter, wrapper_kwargs=dict(experts=experts))
+
+
+def routed_before_crossing(model) -> float:
+    """Of the states with robot 1 still in the left room and robot 2 in the right one (8: not both on the
+    other's goal), the fraction the router hands to the experts at the model's tau now."""
+    env = corridor_env(0, 1, routed=True)
+    model.configure_router(env)
+    router = env.envs[0]  # make_vec_env puts the router outermost
+    routed = []
+    for left in LEFT:
+        for right in RIGHT:
+            if (left, right) == ((3, 1), (3, 3)):
+                continue
+            _, info = router.reset(options={"positions": {"robot_1": left, "robot_2": right}})
+            views = info["local_obs"]
+            routed.append(bool(router.routing(views, np.zeros(2, dtype=bool), router.expert_q_values(views))[1].any()))
+    return float(np.mean(routed))
+
+
+def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
+    import torch as th
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from sb3_nsr import NSRQMIX, QMIX
+    from wrappers.info_keys import TEAM
+    from zoo import hyperparams as hp
+    from zoo.benchmark import SCALE_FREE_Q_FILTER
+
+    th.set_num_threads(1)
+    row = {"variant": variant, "seed": seed, "steps": steps}
+    if variant == "qmix":
+        model = QMIX("MlpPolicy", corridor_env(seed, 4, routed=False), seed=seed)
+        model.learn(steps)
+        row["team_alone_return"] = evaluate_policy(model, corridor_env(10_000 + seed, 1, routed=False), n_eval_episodes=1)[0]
+        return row
+    params = {} if variant == "nsr_qmix_default" else hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe")
+    model = NSRQMIX("MlpPolicy", corridor_env(seed, 4, routed=True), seed=seed, **params)
+
+    class Checks(BaseCallback):
+        fractions: list[float] = []
+
+        def _on_step(self) -> bool:
+            if self.model.nsr_fitted and self.num_timesteps % check_every < self.model.n_envs:
+                self.fractions.append(routed_before_crossing(self.model))
+            return True
+
+    checks = Checks()
+    model.learn(steps, callback=checks)
+    team_env = corridor_env(10_000 + seed, 1, routed=True)
+    team_env.env_method("set_mode", TEAM)
+    row.update(team_alone_return=evaluate_policy(model, team_env, n_eval_episodes=1)[0], nsr_phase_steps=model.nsr_phase_steps,
+               routed_fraction=round(model.routed_fraction, 4), routed_before_crossing_first=checks.fractions[0],
+               routed_before_crossing_last=checks.fractions[-1])  # fmt: skip
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--check-every", type=int, default=2_000)
+    parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/deadlock"))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "results.csv"
+    done = set()
+    if path.is_file():
+        with open(path) as f:
+            done = {(r["variant"], int(r["seed"]), int(r["steps"])) for r in csv.DictReader(f)}
+    todo = [(v, s) for v in args.variants for s in args.seeds if (v, s, args.steps) not in done]
+    with ProcessPoolExecutor(args.workers) as pool:
+        futures = [pool.submit(run, v, s, args.steps, args.check_every) for v, s in todo]
+        for future in futures:
+            row = future.result()
+            new = not path.is_file()
+            with open(path, "a", newline="") as f:
+                writer = csv.DictWriter(f, COLUMNS)
+                if new:
+                    writer.writeheader()
+                writer.writerow(row)
+            print(row, flush=True)
+
+
+if __name__ == "__main__":
+    main()
