@@ -21,8 +21,10 @@ from pathlib import Path
 import numpy as np
 
 CORRIDOR_ID = "DeadlockCorridor-v0"
-#: The learners: plain QMIX, NSR-QMIX with the classes' defaults, and the scale-free candidate of zoo.benchmark.
-VARIANTS = ("qmix", "nsr_qmix_default", "nsr_qmix_scale_free_q_filter")
+#: The learners: plain QMIX, NSR-QMIX with the classes' defaults, the scale-free candidate of zoo.benchmark, and
+#: the candidate exploring twice as long (``exploration_fraction`` 0.6: to 12,000 steps, past every seed's NSR
+#: phase, where 0.3 ends its exploration at 6,000, about when the phase does).
+VARIANTS = ("qmix", "nsr_qmix_default", "nsr_qmix_scale_free_q_filter", "nsr_qmix_scale_free_q_filter_long_exploration")
 COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "routed_fraction",
            "routed_before_crossing_first", "routed_before_crossing_last")  # fmt: skip
 LEFT, RIGHT = [(1, 1), (2, 1), (3, 1)], [(1, 3), (2, 3), (3, 3)]
@@ -77,6 +79,9 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
         row["team_alone_return"] = evaluate_policy(model, corridor_env(10_000 + seed, 1, routed=False), n_eval_episodes=1)[0]
         return row
     params = {} if variant == "nsr_qmix_default" else hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe")
+    params.pop("env_wrapper", None)  # the router is built here, with the exact experts
+    if variant.endswith("_long_exploration"):
+        params["exploration_fraction"] = 0.6
     model = NSRQMIX("MlpPolicy", corridor_env(seed, 4, routed=True), seed=seed, **params)
 
     class Checks(BaseCallback):
