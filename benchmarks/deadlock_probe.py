@@ -24,7 +24,11 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: The learners: plain QMIX, NSR-QMIX with the classes' defaults, the scale-free candidate of zoo.benchmark, and
 #: the candidate exploring twice as long (``exploration_fraction`` 0.6: to 12,000 steps, past every seed's NSR
 #: phase, where 0.3 ends its exploration at 6,000, about when the phase does).
-VARIANTS = ("qmix", "nsr_qmix_default", "nsr_qmix_scale_free_q_filter", "nsr_qmix_scale_free_q_filter_long_exploration")
+#: ``nsr_qmix_route_nothing`` (the defaults at tau 0: after the NSR phase the experts never act) tells what the
+#: NSR learner's own machinery costs from what its routing does; ``_plain_losses`` also drops the margin and the
+#: executed bootstrap (QMIX's own loss after the NSR phase).
+VARIANTS = ("qmix", "nsr_qmix_default", "nsr_qmix_scale_free_q_filter", "nsr_qmix_scale_free_q_filter_long_exploration",
+            "nsr_qmix_route_nothing", "nsr_qmix_route_nothing_long_exploration", "nsr_qmix_route_nothing_plain_losses")  # fmt: skip
 COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "routed_fraction",
            "routed_before_crossing_first", "routed_before_crossing_last")  # fmt: skip
 LEFT, RIGHT = [(1, 1), (2, 1), (3, 1)], [(1, 3), (2, 3), (3, 3)]
@@ -78,7 +82,12 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
         model.learn(steps)
         row["team_alone_return"] = evaluate_policy(model, corridor_env(10_000 + seed, 1, routed=False), n_eval_episodes=1)[0]
         return row
-    params = {} if variant == "nsr_qmix_default" else hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe")
+    if variant.startswith(("nsr_qmix_default", "nsr_qmix_route_nothing")):
+        params = {"nsr_tau": 0.0} if variant.startswith("nsr_qmix_route_nothing") else {}
+        if variant.endswith("_plain_losses"):  # QMIX's own TD target and no margin
+            params.update(nsr_bootstrap="greedy", imitation_coef=0.0)
+    else:
+        params = hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe")
     params.pop("env_wrapper", None)  # the router is built here, with the exact experts
     if variant.endswith("_long_exploration"):
         params["exploration_fraction"] = 0.6
