@@ -12,7 +12,9 @@
 # the paper's, on PacMan-v0), nsr_routed_fraction (with nsr_tau auto: tau routes this fraction of the NSR phase's
 # states; a number or lin_<x>; PredatorPrey-v0's and PacMan-v0's lin_1.2), nsr_team_fraction (an extension: that
 # fraction of the training episodes after the NSR phase run by the team alone; 0 routes all, PredatorPrey-v0's and
-# PacMan-v0's 0.5: with 4 envs, two of them, whatever n_envs a user passes).
+# PacMan-v0's 0.5: with 4 envs, two of them, whatever n_envs a user passes), imitation_q_filter (an extension,
+# false everywhere: the margin only where the team's own critic values the expert's action best; not measured alone,
+# the scale-free candidate that uses it did worse, BENCHMARKS.md "Transfer on a task nobody tuned").
 # n_step 1 and the bootstrapped target are measured choices (BENCHMARKS.md), and so are GridWorldMap1-v0's nsr_tau
 # and nsr_bootstrap: executed (the default, and the grid ids'; greedy, the paper's, on PredatorPrey-v0 and PacMan-v0);
 # PredatorPrey-v0's and PacMan-v0's routed fractions too; the other ids' nsr_tau is the untuned 1.0 (the paper's
