@@ -144,7 +144,8 @@ class ExpertAgreementCallback(BaseCallback):
 class TrialEvalCallback(RoutedEvalCallback):
     """
     Evaluate every ``eval_freq`` calls (an NSR learner's team alone with ``team_alone``), report the mean return
-    to the trial and stop training when the pruner says so, or when the return or the network's parameters became NaN (``is_pruned``, ``is_nan``).
+    to the trial and stop training when the pruner says so, or when the return or the network's parameters
+    became NaN (``is_pruned``, ``is_nan``).
     """
 
     def __init__(

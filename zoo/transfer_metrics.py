@@ -252,7 +252,7 @@ def yardstick(
                   reps=reps, seed=seed)  # fmt: skip
     against_plain = transfer_metrics(timesteps, plain, routed, transfer_final=team_alone, **common)
     alone = transfer_metrics(timesteps, plain, team_alone, **common)
-    against_best = transfer_metrics(timesteps, best_baseline, team_alone, **common)
+    against_best = alone if best_baseline is plain else transfer_metrics(timesteps, best_baseline, team_alone, **common)
     return {
         "jump start": judge_jump_start(against_plain["jump start"]),
         "final": judge_final(against_best["final return difference"], floor, best),
