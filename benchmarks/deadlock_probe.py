@@ -21,14 +21,28 @@ from pathlib import Path
 import numpy as np
 
 CORRIDOR_ID = "DeadlockCorridor-v0"
-#: The learners: plain QMIX, NSR-QMIX with the classes' defaults, the scale-free candidate of zoo.benchmark, and
-#: the candidate exploring twice as long (``exploration_fraction`` 0.6: to 12,000 steps, past every seed's NSR
-#: phase, where 0.3 ends its exploration at 6,000, about when the phase does).
-#: ``nsr_qmix_route_nothing`` (the defaults at tau 0: after the NSR phase the experts never act) tells what the
-#: NSR learner's own machinery costs from what its routing does; ``_plain_losses`` also drops the margin and the
-#: executed bootstrap (QMIX's own loss after the NSR phase).
-VARIANTS = ("qmix", "nsr_qmix_default", "nsr_qmix_scale_free_q_filter", "nsr_qmix_scale_free_q_filter_long_exploration",
-            "nsr_qmix_route_nothing", "nsr_qmix_route_nothing_long_exploration", "nsr_qmix_route_nothing_plain_losses")  # fmt: skip
+#: The NSR-QMIX variants, as overrides of the classes' defaults (``nsr_qmix_default``); plain QMIX is ``qmix``.
+#: ``_route_nothing`` (tau 0: after the NSR phase the experts never act) tells what the NSR learner's own machinery
+#: costs from what its routing does; ``_plain_losses`` also drops the margin and the executed bootstrap (QMIX's own
+#: loss after the NSR phase); ``_window_4`` is N = 4, a window that reaches the collision from the start (the
+#: robots meet at the doorway on their second step); ``_long_exploration`` explores to 12,000 steps
+#: (``exploration_fraction`` 0.6); the scale-free candidate is ``zoo.benchmark.SCALE_FREE_Q_FILTER``.
+#: The rows of ``results_exploration_from_step_0.csv`` were measured before the team's exploration schedule began
+#: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
+ROUTE_NOTHING = {"nsr_tau": 0.0}
+NSR_VARIANTS: dict[str, dict] = {
+    "nsr_qmix_default": {},
+    "nsr_qmix_default_no_margin": {"imitation_coef": 0.0},
+    "nsr_qmix_default_q_filter": {"imitation_q_filter": True},
+    "nsr_qmix_default_team_fraction": {"nsr_team_fraction": 0.5},
+    "nsr_qmix_window_4": {"n_step": 4},
+    "nsr_qmix_route_nothing": ROUTE_NOTHING,
+    "nsr_qmix_route_nothing_long_exploration": {**ROUTE_NOTHING, "exploration_fraction": 0.6},
+    "nsr_qmix_route_nothing_plain_losses": {**ROUTE_NOTHING, "nsr_bootstrap": "greedy", "imitation_coef": 0.0},
+    "nsr_qmix_scale_free_q_filter": {"scale_free": True},
+    "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
+}
+VARIANTS = ("qmix", *NSR_VARIANTS)
 COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "routed_fraction",
            "routed_before_crossing_first", "routed_before_crossing_last")  # fmt: skip
 LEFT, RIGHT = [(1, 1), (2, 1), (3, 1)], [(1, 3), (2, 3), (3, 3)]
@@ -82,15 +96,10 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
         model.learn(steps)
         row["team_alone_return"] = evaluate_policy(model, corridor_env(10_000 + seed, 1, routed=False), n_eval_episodes=1)[0]
         return row
-    if variant.startswith(("nsr_qmix_default", "nsr_qmix_route_nothing")):
-        params = {"nsr_tau": 0.0} if variant.startswith("nsr_qmix_route_nothing") else {}
-        if variant.endswith("_plain_losses"):  # QMIX's own TD target and no margin
-            params.update(nsr_bootstrap="greedy", imitation_coef=0.0)
-    else:
-        params = hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe")
-    params.pop("env_wrapper", None)  # the router is built here, with the exact experts
-    if variant.endswith("_long_exploration"):
-        params["exploration_fraction"] = 0.6
+    params = dict(NSR_VARIANTS[variant])
+    if params.pop("scale_free", False):
+        params = {**hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe"), **params}
+        params.pop("env_wrapper")  # the router is built here, with the exact experts
     model = NSRQMIX("MlpPolicy", corridor_env(seed, 4, routed=True), seed=seed, **params)
 
     class Checks(BaseCallback):

@@ -2,7 +2,8 @@
 # Keys as in rl-baselines3-zoo: n_envs, n_timesteps, policy, policy_kwargs (a "dict(...)" string or a mapping),
 # env_wrapper, env_kwargs, and any constructor argument; lin_<x> is a linear schedule from x to 0.
 # Numbers in exponent form need a dot for yaml (1.0e-3, not 1e-3).
-# The team learner's hyperparameters are those of hyperparams/qmix.yml for the same id. The env runs under
+# The team learner's hyperparameters are those of hyperparams/qmix.yml for the same id; exploration_fraction counts
+# the steps after the NSR phase, where the team acts (docs/design.md). The env runs under
 # sb3_nsr.transfer.expert_router (env_wrapper): the router with the experts of the task (sb3_nsr/pretrained).
 # NSR-VFT: nsr_tau (the paper's similarity threshold tau: a number, lin_<x> or auto; `tau` stays SB3's soft-update coefficient),
 # n_step (N of the N-step returns), delta (probability of following the expert in the NSR phase), nsr_steps

@@ -1142,3 +1142,30 @@ def test_without_patience_or_past_its_cap_the_nsr_phase_takes_nsr_steps():
         assert model.nsr_phase_end is None and model.nsr_phase_steps == 300
         assert model.learning_agent_steps == 2 * 200
         assert (len(model.nsr_check_steps) > 0) == (patience is not None)
+
+
+def test_the_team_s_exploration_runs_over_the_steps_after_the_nsr_phase(tmp_path):
+    # 1,000 steps, a phase of 200: epsilon goes from 1.0 at step 200 down to 0.05 over 0.5 * 800 = 400 steps.
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_steps=200, nsr_patience=None, exploration_fraction=0.5,
+                   seed=0, nsr_kwargs=dict(n_epochs=1, net_arch=[8]), **SMALL)  # fmt: skip
+    rates = {}
+
+    class Rates(BaseCallback):
+        def _on_step(self) -> bool:
+            rates[self.num_timesteps] = self.model.exploration_rate  # what this step's action was drawn with
+            return True
+
+    model.learn(1_000, callback=Rates())
+    assert model.team_start_step == 200
+    assert rates[150] == 1.0  # the team has not acted yet
+    # Each step's epsilon is set after the step before it: step 401's from 200 steps of the team's.
+    assert rates[201] == 1.0 and rates[401] == pytest.approx(1.0 - 0.95 * 200 / 400)  # half way down: 0.525
+    assert rates[601] == pytest.approx(0.05) and rates[1_000] == pytest.approx(0.05)
+    # Going on from a save (reset_num_timesteps=False) keeps the schedule; a new run starts it again.
+    model.save(tmp_path / "model.zip")
+    loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env())
+    loaded.learn(100, reset_num_timesteps=False)
+    assert loaded.team_start_step == 200 and loaded.exploration_rate == pytest.approx(0.05)
+    rates.clear()
+    loaded.learn(100, callback=Rates())  # the phase is over: the team acts from step 0, down over 50 steps
+    assert loaded.team_start_step == 0 and rates[26] == pytest.approx(1.0 - 0.95 * 25 / 50)

@@ -186,8 +186,12 @@ class ValueDecomposition(OffPolicyAlgorithm):
         self._n_calls += 1
         if self._n_calls % max(self.target_update_interval // self.n_envs, 1) == 0:
             polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), self.tau)
-        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self.exploration_rate = self.exploration_schedule(self._exploration_progress_remaining())
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+    def _exploration_progress_remaining(self) -> float:
+        """The progress (from 1 to 0) the exploration schedule reads: the whole run's, as DQN's."""
+        return self._current_progress_remaining
 
     @th.no_grad()
     def td_target(

@@ -165,6 +165,12 @@ class NSRValueTransfer(RoutedTeam):
         number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
         task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first sixth of
         training and then hands them over linearly
+    The team's exploration schedule (``exploration_fraction`` of its ``exploration_initial_eps`` down to
+    ``exploration_final_eps``) runs over the steps after the NSR phase, where the team acts, not over the whole
+    run: counted from step 0 it would be spent in the phase, where the experts act, and a team whose phase takes
+    a quarter of the run would start at epsilon 0.2 (an extension, measured on the deadlock corridor,
+    ``BENCHMARKS.md``). ``team_start_step`` is where it began.
+
     :param nsr_team_fraction: the fraction of the training episodes after the NSR phase that run without the
         router, an extension: there the team acts, and explores, as its plain learner does, beside the routed
         episodes, so that it learns the values of its own actions in the states the experts take over elsewhere;
@@ -274,6 +280,7 @@ class NSRValueTransfer(RoutedTeam):
         # Saved with the model (unlike what _setup_model builds): a loaded model goes on counting and fitting.
         self.routed_agent_steps = 0
         self.learning_agent_steps = 0
+        self.team_start_step: int | None = None  # the env step this run's team began to act at, the NSR phase's end
         self._nsr_collector = NSRCollector(gamma, n_step, nsr_target)
         super().__init__(
             policy,
@@ -345,6 +352,19 @@ class NSRValueTransfer(RoutedTeam):
         coef = self.imitation_coef
         return float(coef(self._current_progress_remaining) if callable(coef) else coef)
 
+    def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True,
+                     tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, Any]:  # fmt: skip
+        if reset_num_timesteps:  # the step count starts again, and so does the team's exploration
+            self.team_start_step = None
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
+    def _exploration_progress_remaining(self) -> float:
+        """The progress of the steps since the team began to act (1 before): its exploration starts there."""
+        start = self.team_start_step
+        if start is None:
+            return 1.0
+        return 1.0 - (self.num_timesteps - start) / max(self._total_timesteps - start, 1)
+
     def _on_step(self) -> None:
         if self._current_phase == "nsr" and self.nsr_patience is not None:
             self._check_nsr_phase()
@@ -401,6 +421,8 @@ class NSRValueTransfer(RoutedTeam):
             if not self.nsr_fitted:
                 self._fit_nsr()
             self.configure_router(self.env)
+            if self.team_start_step is None:
+                self.team_start_step = self.num_timesteps
         super()._enter_phase(phase)
         if phase == "learn" and self.nsr_team_fraction > 0:
             if self.nsr_team_episodes is None or len(self.nsr_team_episodes) != self.n_envs:
