@@ -27,6 +27,8 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: loss after the NSR phase); ``_window_4`` is N = 4, a window that reaches the collision from the start (the
 #: robots meet at the doorway on their second step); ``_long_exploration`` explores to 12,000 steps
 #: (``exploration_fraction`` 0.6); the scale-free candidate is ``zoo.benchmark.SCALE_FREE_Q_FILTER``.
+#: ``_critic_handover`` is a prototype of a handover by the team's own values (issue 30, item 3; not in the library):
+#: :func:`critic_handover_router`, with the Q-filtered margin (or none) and half the episodes the team's.
 #: The rows of ``results_exploration_from_step_0.csv`` were measured before the team's exploration schedule began
 #: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
 ROUTE_NOTHING = {"nsr_tau": 0.0}
@@ -39,6 +41,8 @@ NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_route_nothing": ROUTE_NOTHING,
     "nsr_qmix_route_nothing_long_exploration": {**ROUTE_NOTHING, "exploration_fraction": 0.6},
     "nsr_qmix_route_nothing_plain_losses": {**ROUTE_NOTHING, "nsr_bootstrap": "greedy", "imitation_coef": 0.0},
+    "nsr_qmix_critic_handover": {"critic_handover": 0.0, "imitation_q_filter": True, "nsr_team_fraction": 0.5},
+    "nsr_qmix_critic_handover_no_margin": {"critic_handover": 0.0, "imitation_coef": 0.0, "nsr_team_fraction": 0.5},
     "nsr_qmix_scale_free_q_filter": {"scale_free": True},
     "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
 }
@@ -48,7 +52,48 @@ COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "
 LEFT, RIGHT = [(1, 1), (2, 1), (3, 1)], [(1, 3), (2, 3), (3, 3)]
 
 
-def corridor_env(seed: int, n_envs: int, routed: bool):
+def critic_handover_router(env, experts, gap: float):
+    """
+    The prototype: :class:`wrappers.NSRRouter` that routes only where, besides ``D <= tau``, the team's critic
+    (``set_team_critic``: the team's per-agent obs -> q-values, its target network's) values no action above the
+    expert's greedy one by more than ``gap``; with the joint rule one agent handed over leaves every agent to the
+    team. The critic reads the team's own obs, which the router does not otherwise keep.
+    """
+    import gymnasium as gym
+
+    from wrappers import NSRRouter
+    from wrappers.info_keys import JOINT
+
+    class TeamObs(gym.Wrapper):
+        def reset(self, **kwargs):
+            obs, info = self.env.reset(**kwargs)
+            self.team_obs = obs["obs"]
+            return obs, info
+
+        def step(self, action):
+            result = self.env.step(action)
+            self.team_obs = result[0]["obs"]
+            return result
+
+    class CriticHandoverRouter(NSRRouter):
+        team_critic = None
+
+        def set_team_critic(self, critic) -> None:
+            self.team_critic = critic
+
+        def routing(self, local_obs, agents_done, q_values):
+            distance, routed = super().routing(local_obs, agents_done, q_values)
+            if self.team_critic is not None and routed.any():
+                values = self.team_critic(self.env.team_obs[None])[0]
+                expert_value = values[np.arange(len(values)), q_values.argmax(axis=1)]
+                handed = (values.max(axis=1) > expert_value + gap) & ~agents_done
+                routed = routed & ~(handed.any() if self.rule == JOINT else handed)
+            return distance, routed
+
+    return CriticHandoverRouter(TeamObs(env), experts)
+
+
+def corridor_env(seed: int, n_envs: int, routed: bool, handover_gap: float | None = None):
     import sb3_nsr
     from sb3_nsr.envs import gridworld_v0
     from stable_baselines3.common.env_util import make_vec_env
@@ -59,14 +104,19 @@ def corridor_env(seed: int, n_envs: int, routed: bool):
     if not routed:
         return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed)
     experts = [gridworld_v0.OptimalExpert("corridor", robot, 0.95) for robot in gridworld_v0.ROBOTS]
+    if handover_gap is not None:
+        return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed,
+                            wrapper_class=lambda env: critic_handover_router(env, experts, handover_gap))  # fmt: skip
     return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed, wrapper_class=NSRRouter, wrapper_kwargs=dict(experts=experts))
 
 
-def routed_before_crossing(model) -> float:
+def routed_before_crossing(model, handover_gap: float | None = None) -> float:
     """Of the states with robot 1 still in the left room and robot 2 in the right one (8: not both on the
     other's goal), the fraction the router hands to the experts at the model's tau now."""
-    env = corridor_env(0, 1, routed=True)
+    env = corridor_env(0, 1, routed=True, handover_gap=handover_gap)
     model.configure_router(env)
+    if handover_gap is not None:
+        env.env_method("set_team_critic", model.q_net_target.agents.numpy_q_values)
     router = env.envs[0]  # make_vec_env puts the router outermost
     routed = []
     for left in LEFT:
@@ -100,14 +150,17 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
     if params.pop("scale_free", False):
         params = {**hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe"), **params}
         params.pop("env_wrapper")  # the router is built here, with the exact experts
-    model = NSRQMIX("MlpPolicy", corridor_env(seed, 4, routed=True), seed=seed, **params)
+    gap = params.pop("critic_handover", None)
+    model = NSRQMIX("MlpPolicy", corridor_env(seed, 4, routed=True, handover_gap=gap), seed=seed, **params)
+    if gap is not None:  # the critic's weights are read in place: every target update shows at once
+        model.env.env_method("set_team_critic", model.q_net_target.agents.numpy_q_values)
 
     class Checks(BaseCallback):
         fractions: list[float] = []
 
         def _on_step(self) -> bool:
             if self.model.nsr_fitted and self.num_timesteps % check_every < self.model.n_envs:
-                self.fractions.append(routed_before_crossing(self.model))
+                self.fractions.append(routed_before_crossing(self.model, gap))
             return True
 
     checks = Checks()
