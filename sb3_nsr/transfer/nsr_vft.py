@@ -113,6 +113,12 @@ class NSRValueTransfer(RoutedTeam):
 
     The NSR steps count toward ``total_timesteps``, as in the paper; the NSR model is saved with the team.
 
+    The team's exploration schedule (``exploration_fraction`` of its ``exploration_initial_eps`` down to
+    ``exploration_final_eps``) runs over the steps after the NSR phase, where the team acts, not over the whole
+    run: counted from step 0 it would be spent in the phase, where the experts act, and a team whose phase takes
+    a quarter of the run would start at epsilon 0.2 (an extension, measured on the deadlock corridor,
+    ``BENCHMARKS.md``). ``team_start_step`` is where it began.
+
     Constructor arguments are VDN's and QMIX's (DQN's order, see
     :class:`sb3_nsr.common.value_decomposition.ValueDecomposition`; ``tau`` is SB3's soft-update coefficient
     there), with NSR-VFT's after ``loss``:
@@ -165,12 +171,6 @@ class NSRValueTransfer(RoutedTeam):
         number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
         task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first sixth of
         training and then hands them over linearly
-    The team's exploration schedule (``exploration_fraction`` of its ``exploration_initial_eps`` down to
-    ``exploration_final_eps``) runs over the steps after the NSR phase, where the team acts, not over the whole
-    run: counted from step 0 it would be spent in the phase, where the experts act, and a team whose phase takes
-    a quarter of the run would start at epsilon 0.2 (an extension, measured on the deadlock corridor,
-    ``BENCHMARKS.md``). ``team_start_step`` is where it began.
-
     :param nsr_team_fraction: the fraction of the training episodes after the NSR phase that run without the
         router, an extension: there the team acts, and explores, as its plain learner does, beside the routed
         episodes, so that it learns the values of its own actions in the states the experts take over elsewhere;
