@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from zoo.benchmark import CRITIC_HANDOVER, SCALE_FREE_Q_FILTER
+
 CORRIDOR_ID = "DeadlockCorridor-v0"
 #: The NSR-QMIX variants, as overrides of the classes' defaults (``nsr_qmix_default``); plain QMIX is ``qmix``.
 #: ``_route_nothing`` (tau 0: after the NSR phase the experts never act) tells what the NSR learner's own machinery
@@ -27,11 +29,14 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: loss after the NSR phase); ``_window_4`` is N = 4, a window that reaches the collision from the start (the
 #: robots meet at the doorway on their second step); ``_long_exploration`` explores to 12,000 steps
 #: (``exploration_fraction`` 0.6); the scale-free candidate is ``zoo.benchmark.SCALE_FREE_Q_FILTER``.
-#: ``_critic_handover`` is a prototype of a handover by the team's own values (issue 30, item 3; not in the library):
-#: :func:`critic_handover_router`, with the Q-filtered margin (or none) and half the episodes the team's; with
-#: ``_distilled`` the team's agent networks start the learning phase fitted to the experts' q-values of the NSR
-#: phase's states (:func:`distilled_nsr_qmix`), so that the critic agrees with the experts where it has not learned,
-#: and an action the expert values as high as its own counts as agreeing.
+#: ``_critic_handover`` rows were measured with a prototype of the handover by the team's own values (issue 30,
+#: item 3), in this file at commit da62102: the router routed only where the team's target critic valued no action
+#: above the expert's greedy one, with the Q-filtered margin (or none) and half the episodes the team's; with
+#: ``_distilled`` the team's agent networks started the learning phase fitted to the experts' q-values of the NSR
+#: phase's states, and an action the expert valued as high as its own counted as agreeing. ``_handover_critic``
+#: is that handover as the library has it (``nsr_handover="critic"``, ``nsr_distil_steps``), at tau 1, and with tau
+#: from a routed fraction of the NSR phase's states, all of them (``_all``) or held and then decaying
+#: (``_fraction_held``), as ``zoo.benchmark.CRITIC_HANDOVERS``.
 #: The rows of ``results_exploration_from_step_0.csv`` were measured before the team's exploration schedule began
 #: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
 ROUTE_NOTHING = {"nsr_tau": 0.0}
@@ -44,10 +49,9 @@ NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_route_nothing": ROUTE_NOTHING,
     "nsr_qmix_route_nothing_long_exploration": {**ROUTE_NOTHING, "exploration_fraction": 0.6},
     "nsr_qmix_route_nothing_plain_losses": {**ROUTE_NOTHING, "nsr_bootstrap": "greedy", "imitation_coef": 0.0},
-    "nsr_qmix_critic_handover": {"critic_handover": 0.0, "imitation_q_filter": True, "nsr_team_fraction": 0.5},
-    "nsr_qmix_critic_handover_no_margin": {"critic_handover": 0.0, "imitation_coef": 0.0, "nsr_team_fraction": 0.5},
-    "nsr_qmix_critic_handover_distilled": {"critic_handover": 0.0, "imitation_coef": 0.0, "nsr_team_fraction": 0.5,
-                                           "distil_steps": 10_000, "expert_ties": True},
+    "nsr_qmix_handover_critic": CRITIC_HANDOVER,
+    "nsr_qmix_handover_critic_all": {**CRITIC_HANDOVER, "nsr_tau": "auto", "nsr_routed_fraction": 1.0},
+    "nsr_qmix_handover_critic_fraction_held": {**CRITIC_HANDOVER, "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2"},
     "nsr_qmix_scale_free_q_filter": {"scale_free": True},
     "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
 }
@@ -57,94 +61,7 @@ COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "
 LEFT, RIGHT = [(1, 1), (2, 1), (3, 1)], [(1, 3), (2, 3), (3, 3)]
 
 
-def critic_handover_router(env, experts, gap: float, expert_ties: bool = False):
-    """
-    The prototype: :class:`wrappers.NSRRouter` that routes only where, besides ``D <= tau``, the team's critic
-    (``set_team_critic``: the team's per-agent obs -> q-values, its target network's) values no action above the
-    expert's greedy one by more than ``gap``; with the joint rule one agent handed over leaves every agent to the
-    team. The critic reads the team's own obs, which the router does not otherwise keep. With ``expert_ties``, an
-    action the expert values as high as its greedy one (a move into a wall and Stop, say) counts as agreeing.
-    """
-    import gymnasium as gym
-
-    from wrappers import NSRRouter
-    from wrappers.info_keys import JOINT
-
-    class TeamObs(gym.Wrapper):
-        def reset(self, **kwargs):
-            obs, info = self.env.reset(**kwargs)
-            self.team_obs = obs["obs"]
-            return obs, info
-
-        def step(self, action):
-            result = self.env.step(action)
-            self.team_obs = result[0]["obs"]
-            return result
-
-    class CriticHandoverRouter(NSRRouter):
-        team_critic = None
-
-        def set_team_critic(self, critic) -> None:
-            self.team_critic = critic
-
-        def routing(self, local_obs, agents_done, q_values):
-            distance, routed = super().routing(local_obs, agents_done, q_values)
-            if self.team_critic is not None and routed.any():
-                values = self.team_critic(self.env.team_obs[None])[0]
-                expert_value = values[np.arange(len(values)), q_values.argmax(axis=1)]
-                handed = (values.max(axis=1) > expert_value + gap) & ~agents_done
-                if expert_ties:
-                    team_choice = q_values[np.arange(len(values)), values.argmax(axis=1)]
-                    handed &= ~np.isclose(team_choice, q_values.max(axis=1))
-                routed = routed & ~(handed.any() if self.rule == JOINT else handed)
-            return distance, routed
-
-    return CriticHandoverRouter(TeamObs(env), experts)
-
-
-def distilled_nsr_qmix(distil_steps: int, batch_size: int = 64):
-    """
-    The prototype's NSR-QMIX whose agent networks, when the NSR phase ends, regress for ``distil_steps`` Adam
-    steps onto the experts' q-values (every action) of the phase's states, as DVFT's pre-training does, and whose
-    target network is then synchronised.
-    """
-    import torch as th
-    from stable_baselines3.common.utils import polyak_update
-    from torch.nn import functional as F
-
-    from sb3_nsr import NSRQMIX
-
-    class DistilledNSRQMIX(NSRQMIX):
-        def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
-            if self._current_phase == "nsr":
-                phase = self.__dict__.setdefault("_phase_states", ([], []))
-                for i, info in enumerate(infos):
-                    if not dones[i]:  # after a reset new_obs is the next episode's, and local_obs the last state's
-                        phase[0].append(new_obs["obs"][i].copy())
-                        phase[1].append(self.env.envs[i].expert_q_values(info["local_obs"]))
-            super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-
-        def _enter_phase(self, phase: str) -> None:
-            distil = phase == "learn" and not self.nsr_fitted
-            super()._enter_phase(phase)
-            if not distil:
-                return
-            views, targets = (th.as_tensor(np.stack(part), device=self.device) for part in self.__dict__.pop("_phase_states"))
-            targets = targets.float()
-            rng = np.random.default_rng(self.seed)
-            for _ in range(distil_steps):
-                batch = th.as_tensor(rng.integers(len(views), size=batch_size), device=self.device)
-                loss = F.mse_loss(self.q_net(views[batch]), targets[batch])
-                self.policy.optimizer.zero_grad()
-                loss.backward()
-                self.policy.flat_parameters.gather_gradients()
-                self.policy.optimizer.step()
-            polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), 1.0)
-
-    return DistilledNSRQMIX
-
-
-def corridor_env(seed: int, n_envs: int, routed: bool, handover_gap: float | None = None, expert_ties: bool = False):
+def corridor_env(seed: int, n_envs: int, routed: bool):
     import sb3_nsr
     from sb3_nsr.envs import gridworld_v0
     from stable_baselines3.common.env_util import make_vec_env
@@ -155,28 +72,24 @@ def corridor_env(seed: int, n_envs: int, routed: bool, handover_gap: float | Non
     if not routed:
         return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed)
     experts = [gridworld_v0.OptimalExpert("corridor", robot, 0.95) for robot in gridworld_v0.ROBOTS]
-    if handover_gap is not None:
-        return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed,
-                            wrapper_class=lambda env: critic_handover_router(env, experts, handover_gap, expert_ties))  # fmt: skip
     return make_vec_env(CORRIDOR_ID, n_envs=n_envs, seed=seed, wrapper_class=NSRRouter, wrapper_kwargs=dict(experts=experts))
 
 
-def routed_before_crossing(model, handover_gap: float | None = None, expert_ties: bool = False) -> float:
+def routed_before_crossing(model) -> float:
     """Of the states with robot 1 still in the left room and robot 2 in the right one (8: not both on the
     other's goal), the fraction the router hands to the experts at the model's tau now."""
-    env = corridor_env(0, 1, routed=True, handover_gap=handover_gap, expert_ties=expert_ties)
+    env = corridor_env(0, 1, routed=True)
     model.configure_router(env)
-    if handover_gap is not None:
-        env.env_method("set_team_critic", model.q_net_target.agents.numpy_q_values)
     router = env.envs[0]  # make_vec_env puts the router outermost
     routed = []
     for left in LEFT:
         for right in RIGHT:
             if (left, right) == ((3, 1), (3, 3)):
                 continue
-            _, info = router.reset(options={"positions": {"robot_1": left, "robot_2": right}})
+            obs, info = router.reset(options={"positions": {"robot_1": left, "robot_2": right}})
             views = info["local_obs"]
-            routed.append(bool(router.routing(views, np.zeros(2, dtype=bool), router.expert_q_values(views))[1].any()))
+            decision = router.routing(views, np.zeros(2, dtype=bool), router.expert_q_values(views), obs["obs"])
+            routed.append(bool(decision[1].any()))
     return float(np.mean(routed))
 
 
@@ -188,7 +101,6 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
     from sb3_nsr import NSRQMIX, QMIX
     from wrappers.info_keys import TEAM
     from zoo import hyperparams as hp
-    from zoo.benchmark import SCALE_FREE_Q_FILTER
 
     th.set_num_threads(1)
     row = {"variant": variant, "seed": seed, "steps": steps}
@@ -199,22 +111,17 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
         return row
     params = dict(NSR_VARIANTS[variant])
     if params.pop("scale_free", False):
-        params = {**hp.preprocess(dict(SCALE_FREE_Q_FILTER), NSRQMIX, "nsr_qmix", "probe"), **params}
-        params.pop("env_wrapper")  # the router is built here, with the exact experts
-    gap = params.pop("critic_handover", None)
-    distil_steps = params.pop("distil_steps", None)
-    learner = NSRQMIX if distil_steps is None else distilled_nsr_qmix(distil_steps)
-    ties = params.pop("expert_ties", False)
-    model = learner("MlpPolicy", corridor_env(seed, 4, routed=True, handover_gap=gap, expert_ties=ties), seed=seed, **params)
-    if gap is not None:  # the critic's weights are read in place: every target update shows at once
-        model.env.env_method("set_team_critic", model.q_net_target.agents.numpy_q_values)
+        params = {**SCALE_FREE_Q_FILTER, **params}
+    params = hp.preprocess(params, NSRQMIX, "nsr_qmix", "probe")  # lin_<x> schedules, as in a yaml entry
+    params.pop("env_wrapper")  # the router is built here, with the exact experts
+    model = NSRQMIX("MlpPolicy", corridor_env(seed, 4, routed=True), seed=seed, **params)
 
     class Checks(BaseCallback):
         fractions: list[float] = []
 
         def _on_step(self) -> bool:
             if self.model.nsr_fitted and self.num_timesteps % check_every < self.model.n_envs:
-                self.fractions.append(routed_before_crossing(self.model, gap, ties))
+                self.fractions.append(routed_before_crossing(self.model))
             return True
 
     checks = Checks()

@@ -13,7 +13,14 @@ from wrappers.info_keys import EXPERTS, JOINT, MODES, ROUTE, RULES, TEAM
 
 # A network of one agent: a batch of local views -> outputs (q-values of every action, or the NSR value).
 AgentNetwork = Callable[[np.ndarray], np.ndarray]
+# The team's own agent networks: a batch of the team's per-agent observations (batch, n_agents, *obs) -> q-values
+# (batch, n_agents, n_actions).
+TeamCritic = Callable[[np.ndarray], np.ndarray]
 
+def team_observations(obs: Any) -> np.ndarray | None:
+    """The team's per-agent observations in a team env's observation (``"obs"`` of :class:`wrappers.JointEnv`'s
+    ``Dict``; ``None`` in another env's, where no team critic can read them)."""
+    return obs.get("obs") if isinstance(obs, dict) else None
 
 
 class NSRRouter(gym.Wrapper):
@@ -26,7 +33,9 @@ class NSRRouter(gym.Wrapper):
     * ``"route"`` (Algorithm 2, lines 13-21): with ``D_i = |R(s_i) - q_i(s_i, pi_i(s_i))|`` from the NSR
       networks, when ``max_i D_i <= tau`` (``rule="joint"``, the paper's) every agent executes its expert's
       greedy action, otherwise the team's action passes through; with ``rule="per_agent"`` each agent follows
-      its own expert when its own ``D_i <= tau``;
+      its own expert when its own ``D_i <= tau``; with a team critic (:meth:`set_team_critic`), an agent whose
+      team's greedy action there is one its expert values below its own greedy action is not handed to its
+      expert (:meth:`taken_over`): the team has taken that state over (with the joint rule, the whole team acts);
     * ``"experts"`` (the NSR phase and DVFT's pre-training): each agent executes its expert's greedy action with
       probability ``expert_probability``, otherwise a uniformly random action (seeded by ``reset(seed=...)``);
     * ``"team"``: the team's action passes through.
@@ -41,8 +50,9 @@ class NSRRouter(gym.Wrapper):
     * ``"expert_values"``: per agent, ``max_a q_i(s_i, a)`` at the state the step started from, and
       ``"expert_q_executed"``: ``q_i(s_i, executed a_i)`` (NaN for an agent whose own episode was already over:
       its source task has no such state);
-    * ``"start_local_obs"``: the local views the step started from, when ``report_start_views`` is set (the
-      NSR phase fits on them);
+    * ``"start_local_obs"``: the local views the step started from, and ``"start_expert_q_values"``: every
+      agent's expert q-values there (NaN for an agent whose own episode was already over), when
+      ``report_start_views`` is set (the NSR phase fits on them, and the team may distil them);
     * at the end of an episode, ``"final_expert_values"``: ``max_a q_i`` at the last state;
     * in ``"route"`` mode, what the router will do at the state the step reached: ``"next_routed"`` (per agent)
       and ``"next_expert_action"`` (each expert's greedy action there), so that a learner can value the next
@@ -56,6 +66,8 @@ class NSRRouter(gym.Wrapper):
     :param rule: ``"joint"`` or ``"per_agent"``
     :param mode: ``"route"``, ``"experts"`` or ``"team"``
     :param expert_probability: probability that an agent follows its expert in ``"experts"`` mode (delta)
+    :param team_critic: the team's own agent networks (a batch of the team's per-agent observations,
+        ``obs["obs"]`` of :class:`wrappers.JointEnv`, -> q-values), or ``None``: route on ``D`` alone
     """
 
     def __init__(
@@ -67,6 +79,7 @@ class NSRRouter(gym.Wrapper):
         rule: str = JOINT,
         mode: str = TEAM,
         expert_probability: float = 1.0,
+        team_critic: TeamCritic | None = None,
     ) -> None:
         super().__init__(env)
         if rule not in RULES:
@@ -80,10 +93,12 @@ class NSRRouter(gym.Wrapper):
         self.nsr_networks: list[AgentNetwork] | None = None
         self.set_nsr_networks(nsr_networks)
         self.set_mode(mode, expert_probability)
+        self.team_critic = team_critic
         self.report_start_views = False
         self.reset_options: dict[str, Any] = {}
         self._rng = np.random.default_rng()
         self._local_obs: np.ndarray | None = None
+        self._team_obs: np.ndarray | None = None  # what the team critic reads
         # The expert q-values and routing decision at the current state, worked out at the end of the last step.
         self._current: tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None] | None = None
 
@@ -106,6 +121,13 @@ class NSRRouter(gym.Wrapper):
         self.nsr_networks = None if nsr_networks is None else list(nsr_networks)
         self._current = None
 
+    def set_team_critic(self, team_critic: TeamCritic | None) -> None:
+        """
+        Route only where the team's own critic agrees with the experts (:meth:`taken_over`); ``None``: on ``D``
+        alone. It takes effect from the next state on, so that ``"next_routed"`` stays what will be done.
+        """
+        self.team_critic = team_critic
+
     def configure(
         self,
         tau: float | None = None,
@@ -126,13 +148,14 @@ class NSRRouter(gym.Wrapper):
         if self._current is not None and self._current[1] is not None:
             # D at the current state does not depend on tau or the rule: only who is routed there changes.
             q_values, (distance, _) = self._current
-            self._current = q_values, (distance, self._routed(distance, self._agents_done))
+            self._current = q_values, (distance, self._route(distance, self._agents_done, q_values, self._team_obs))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         obs, info = self.env.reset(seed=seed, options={**self.reset_options, **(options or {})})
         self._local_obs = info[keys.LOCAL_OBS]
+        self._team_obs = team_observations(obs)
         self._agents_done = np.zeros(self.n_agents, dtype=bool)
         self._current = None
         return obs, info
@@ -141,20 +164,47 @@ class NSRRouter(gym.Wrapper):
         """Every agent's expert q-values on its view: (n_agents, n_actions)."""
         return np.stack([expert(local_obs[i][None])[0] for i, expert in enumerate(self.experts)])
 
-    def routing(self, local_obs: np.ndarray, agents_done: np.ndarray, q_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``"route"`` mode's decision at one state: ``D`` per agent and which agents follow their experts."""
+    def routing(
+        self, local_obs: np.ndarray, agents_done: np.ndarray, q_values: np.ndarray, team_obs: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """
+        ``"route"`` mode's decision at one state: ``D`` per agent and which agents follow their experts. The team
+        critic, if there is one, reads ``team_obs`` (without them, ``D`` alone decides).
+        """
         nsr = np.array([net(local_obs[i][None])[0, 0] for i, net in enumerate(self.nsr_networks)])
         # Agents whose own episode is over (a robot on its goal) take no part: the task ignores their actions.
         distance = np.where(agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
-        return distance, self._routed(distance, agents_done)
+        return distance, self._route(distance, agents_done, q_values, team_obs)
 
-    def _routed(self, distance: np.ndarray, agents_done: np.ndarray) -> np.ndarray:
+    def taken_over(self, team_obs: np.ndarray, q_values: np.ndarray, agents_done: np.ndarray) -> np.ndarray:
+        """
+        Per agent, whether the team has taken its state over: the team critic's greedy action there is one the
+        agent's expert values below its own greedy one. An action the expert values as high as its greedy one
+        (a move into a wall and Stop, say) counts as agreeing.
+
+        :param team_obs: the team's per-agent observations at the state, (n_agents, *obs)
+        :param q_values: the experts' q-values there, (n_agents, n_actions)
+        :param agents_done: per agent, whether its own episode is over (never taken over: it takes no part)
+        """
+        team_greedy = self.team_critic(team_obs[None])[0].argmax(axis=1)
+        expert_value_of_team_greedy = q_values[np.arange(self.n_agents), team_greedy]
+        return ~np.isclose(expert_value_of_team_greedy, q_values.max(axis=1)) & ~agents_done
+
+    def _route(self, distance: np.ndarray, agents_done: np.ndarray, q_values: np.ndarray, team_obs: np.ndarray | None) -> np.ndarray:
+        routed = self._routed(distance, agents_done)
+        if routed.any() and self.team_critic is not None and team_obs is not None:  # the critic only where D routes
+            routed = self._routed(distance, agents_done, self.taken_over(team_obs, q_values, agents_done))
+        return routed
+
+    def _routed(self, distance: np.ndarray, agents_done: np.ndarray, taken_over: np.ndarray | None = None) -> np.ndarray:
         similar = (distance <= self.tau) | agents_done
+        if taken_over is not None:
+            similar &= ~taken_over
         return (similar.all() if self.rule == JOINT else similar) & ~agents_done
 
     def _decide(self, local_obs: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
         q_values = self.expert_q_values(local_obs)
-        return q_values, self.routing(local_obs, self._agents_done, q_values) if self.mode == ROUTE else None
+        return q_values, self.routing(local_obs, self._agents_done, q_values, self._team_obs) if self.mode == ROUTE else None
 
     def step(self, action):
         if self._local_obs is None:
@@ -176,6 +226,7 @@ class NSRRouter(gym.Wrapper):
 
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self._local_obs = info[keys.LOCAL_OBS]
+        self._team_obs = team_observations(obs)
         # Agents that finished their task (a robot on its goal). Not the time limit's: at a truncation the
         # decision at the last state is what a learner bootstraps with, as if the episode went on.
         self._agents_done = info.get(keys.AGENTS_TERMINATED, self._agents_done)
@@ -187,6 +238,7 @@ class NSRRouter(gym.Wrapper):
         info.update(extra)
         if self.report_start_views:
             info[keys.START_LOCAL_OBS] = start_views
+            info[keys.START_EXPERT_Q_VALUES] = np.where(done_at_start[:, None], np.nan, q_values)
         next_q_values, next_decision = self._current
         if next_decision is not None:
             info[keys.NEXT_ROUTED] = next_decision[1]

@@ -171,6 +171,20 @@ SCALE_FREE_Q_FILTER = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr
                        "imitation_coef": 1.0, "imitation_q_filter": True, "nsr_bootstrap": "executed"}  # fmt: skip
 SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for algo in ("nsr_vdn", "nsr_qmix")}
 
+#: Issue 30's handover by the team's own critic (``nsr_handover="critic"``): the router routes only where, besides
+#: ``D <= tau``, the team's target critic agrees with the expert, and the critic starts from the experts' values
+#: (``nsr_distil_steps``), with no margin, the early phase, half the training episodes the team's and the executed
+#: bootstrap; at the entry's tau (``_handover_critic``), or with tau from a routed fraction of the NSR phase's
+#: states, all of them (``_all``: the critic alone hands over) or held and then decaying (``_fraction_held``).
+CRITIC_HANDOVER = {"nsr_handover": "critic", "nsr_distil_steps": 10_000, "imitation_coef": 0.0, "nsr_patience": 2,
+                   "nsr_team_fraction": 0.5, "nsr_bootstrap": "executed"}  # fmt: skip
+CRITIC_HANDOVERS = {
+    f"{algo}_handover_critic{suffix}": (algo, {**CRITIC_HANDOVER, **tau})
+    for algo in ("nsr_vdn", "nsr_qmix")
+    for suffix, tau in (("", {}), ("_all", {"nsr_tau": "auto", "nsr_routed_fraction": 1.0}),
+                        ("_fraction_held", {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2"}))
+}  # fmt: skip
+
 #: The paper's tau on predator-prey and Pac-Man, whose yaml entries ship the routed fraction instead.
 PAPER_TAU_1 = {**PAPER_NSR_VFT, "nsr_tau": 1.0}
 
@@ -186,14 +200,14 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
     # Read against the paper suite's folder (--threshold-from): its learners are the baselines.
     "handover": (
         Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10,
-                   {**handover_variants(7.0), **SCALE_FREE}),
+                   {**handover_variants(7.0), **SCALE_FREE, **CRITIC_HANDOVERS}),
         Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10,
-                   {**handover_variants(1.0), **SCALE_FREE}, speed_goal=1.0),
+                   {**handover_variants(1.0), **SCALE_FREE, **CRITIC_HANDOVERS}, speed_goal=1.0),
         # The grid worlds' shipped NSR learners, whose phase ends early, with their teams alone evaluated too.
         Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1,
-                   {**EARLY_NSR_PHASE, **SCALE_FREE}, speed_goal=3.0),
+                   {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS}, speed_goal=3.0),
         Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1,
-                   {**EARLY_NSR_PHASE, **SCALE_FREE}, speed_goal=3.0),
+                   {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS}, speed_goal=3.0),
     ),
 }  # fmt: skip
 #: ``--budget small``: every run this long, with phases and learning starts to match.

@@ -32,6 +32,7 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "nsr_steps": (lambda v: v >= 1, "at least 1"),
     "nsr_patience": (lambda v: v >= 1, "at least 1"),
     "nsr_check_freq": (lambda v: v >= 1, "at least 1"),
+    "nsr_distil_steps": (lambda v: v >= 0 and v == int(v), "a whole number, at least 0"),
     "pretrain_steps": (lambda v: v >= 0, "at least 0"),
     "pretrain_epsilon": (lambda v: 0 <= v <= 1, "in [0, 1]"),
     "alpha": (lambda v: 0 <= v <= 1, "in [0, 1]"),

@@ -185,9 +185,13 @@ class ValueDecomposition(OffPolicyAlgorithm):
         """Update the exploration rate and the target network; called after each ``env.step()``."""
         self._n_calls += 1
         if self._n_calls % max(self.target_update_interval // self.n_envs, 1) == 0:
-            polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), self.tau)
+            self._update_target()
         self.exploration_rate = self.exploration_schedule(self._exploration_progress_remaining())
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+    def _update_target(self) -> None:
+        """Move the target network towards the online one (SB3's ``tau``), every ``target_update_interval`` steps."""
+        polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), self.tau)
 
     def _exploration_progress_remaining(self) -> float:
         """The progress (from 1 to 0) the exploration schedule reads: the whole run's, as DQN's."""
@@ -245,15 +249,19 @@ class ValueDecomposition(OffPolicyAlgorithm):
             loss = self.compute_loss(replay_data)
             losses.append(loss.item())
 
-            self.policy.optimizer.zero_grad()
-            loss.backward()
-            self.policy.flat_parameters.gather_gradients()
-            th.nn.utils.clip_grad_norm_(self.policy.flat_parameters.flat, self.max_grad_norm)
-            self.policy.optimizer.step()
+            self.gradient_step(loss)
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))
+
+    def gradient_step(self, loss: th.Tensor) -> None:
+        """One optimizer step of the team's networks on ``loss``, its gradient clipped to ``max_grad_norm``."""
+        self.policy.optimizer.zero_grad()
+        loss.backward()
+        self.policy.flat_parameters.gather_gradients()
+        th.nn.utils.clip_grad_norm_(self.policy.flat_parameters.flat, self.max_grad_norm)
+        self.policy.optimizer.step()
 
     def predict(
         self,

@@ -10,6 +10,7 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import polyak_update
 
 from sb3_nsr.common.policies import TeamQPolicy
 from sb3_nsr.common.ranges import check_ranges
@@ -18,6 +19,7 @@ from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
 from sb3_nsr.registration import team_tasks
 from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
+from sb3_nsr.transfer.handover import CRITIC, HANDOVERS, ExpertValueDistillation, TeamCritic
 from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel, two_class_threshold
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
@@ -177,6 +179,15 @@ class NSRValueTransfer(RoutedTeam):
         0 (the paper's) routes every episode. Episodes are handed out by :func:`runs_alone`, so with ``n_envs``
         a multiple of ``1 / nsr_team_fraction`` the same envs always run alone (0.5 of 4 envs: envs 1 and 3),
         and with one env its episodes alternate. The routed fraction counts their steps as the team's
+    :param nsr_handover: ``"tau"`` (the paper's: the experts act wherever ``D <= nsr_tau``) or ``"critic"`` (an
+        extension, :mod:`sb3_nsr.transfer.handover`): besides ``D <= nsr_tau``, the team's own critic (its target
+        network, given to the routers at every target update) must agree with the expert there, so that the team
+        takes a state over, agent by agent, once its values say another action does better; meant with
+        ``nsr_distil_steps``, without which the untrained critic disagrees nearly everywhere and nothing is routed
+        at first
+    :param nsr_distil_steps: at the NSR phase's end, this many gradient steps fit the team's agent networks to the
+        experts' q-values of the phase's states (:class:`sb3_nsr.transfer.handover.ExpertValueDistillation`), and
+        the target network is synchronised, an extension; 0 for none
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
@@ -220,6 +231,8 @@ class NSRValueTransfer(RoutedTeam):
         imitation_q_filter: bool = False,
         nsr_routed_fraction: float | Schedule | None = None,
         nsr_team_fraction: float = 0.0,
+        nsr_handover: str = "tau",
+        nsr_distil_steps: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -236,6 +249,9 @@ class NSRValueTransfer(RoutedTeam):
             raise ValueError(f"nsr_tau must be a number, a schedule or {AUTO!r}, got {nsr_tau!r}")
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
+        if nsr_handover not in HANDOVERS:
+            raise ValueError(f"nsr_handover must be one of {HANDOVERS}, got {nsr_handover!r}")
+        check_ranges(nsr_distil_steps=nsr_distil_steps)
         check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps, imitation_coef=imitation_coef,
                      expert_margin=expert_margin, nsr_team_fraction=nsr_team_fraction)  # fmt: skip
         if nsr_patience is not None:
@@ -256,6 +272,10 @@ class NSRValueTransfer(RoutedTeam):
         self.imitation_q_filter = imitation_q_filter
         self.nsr_routed_fraction = nsr_routed_fraction
         self.nsr_team_fraction = nsr_team_fraction
+        self.nsr_handover = nsr_handover
+        self.nsr_distil_steps = nsr_distil_steps
+        #: with nsr_distil_steps: the NSR phase's states and their experts' q-values, until the phase ends
+        self.nsr_distillation = ExpertValueDistillation()
         #: with nsr_team_fraction: each training env's episodes finished since the NSR phase (saved with the model)
         self.nsr_team_episodes: np.ndarray | None = None
         #: with nsr_routed_fraction: the routing rule's D on the NSR phase's states, sorted (saved with the model)
@@ -420,6 +440,7 @@ class NSRValueTransfer(RoutedTeam):
         if phase == "learn":
             if not self.nsr_fitted:
                 self._fit_nsr()
+                self._distil_experts()
             self.configure_router(self.env)
             if self.team_start_step is None:
                 self.team_start_step = self.num_timesteps
@@ -451,8 +472,15 @@ class NSRValueTransfer(RoutedTeam):
         env.env_method("configure", tau=tau, rule=self.routing_rule)
         if env is self.env:
             self._routers_tau = tau
+        if self.nsr_handover == CRITIC:
+            env.env_method("set_team_critic", TeamCritic(self.q_net_target.agents))
         if self.nsr_fitted:
             env.env_method("set_mode", ROUTE)
+
+    def _update_target(self) -> None:
+        super()._update_target()
+        if self.nsr_handover == CRITIC and self._current_phase == "learn":  # the routers read the target network
+            self.env.env_method("set_team_critic", TeamCritic(self.q_net_target.agents))
 
     def _fit_nsr(self) -> None:
         if not self._nsr_collector.n_episodes:
@@ -472,6 +500,16 @@ class NSRValueTransfer(RoutedTeam):
             self.logger.record("nsr/auto_tau", self.auto_nsr_tau)
         self.nsr_fitted = True
         self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
+
+    def _distil_experts(self) -> None:
+        """With ``nsr_distil_steps``: fit the team's agent networks to the experts' q-values of the NSR phase's
+        states, then synchronise the target network."""
+        if self.nsr_distil_steps and len(self.nsr_distillation):
+            loss = self.nsr_distillation.fit(self.q_net.agents, self.gradient_step, self.nsr_distil_steps, self.batch_size, self.seed)
+            polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), 1.0)
+            self.logger.record("nsr/distil_loss", loss)
+            self.logger.record("nsr/distil_samples", len(self.nsr_distillation))
+        self.nsr_distillation = ExpertValueDistillation()
 
     def _phase_distances(self, views: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """D of the fitted NSR networks on the NSR phase's states, (n, n_agents); NaN where an agent had finished
@@ -519,6 +557,9 @@ class NSRValueTransfer(RoutedTeam):
     ) -> None:
         if self._current_phase == "nsr":
             self._nsr_collector.add(dones, infos)
+            if self.nsr_distil_steps:  # _last_obs is what each env's step started from, as the experts' q-values are
+                for team_obs, info in zip(self._last_obs["obs"], infos):
+                    self.nsr_distillation.add(team_obs, info[keys.START_EXPERT_Q_VALUES])
             self._last_obs = new_obs  # the team neither stores nor learns from the NSR phase
             return
         if self.nsr_team_fraction > 0 and dones.any():
