@@ -209,6 +209,15 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
         Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1,
                    {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS}, speed_goal=3.0),
     ),
+    # Issue 30's held-out tasks, never used to choose a default: a user's task, declared by a module of
+    # --gym-packages, its experts in $SB3_NSR_EXPERT_DIR. Each learner as a user gets it, the yaml `default`
+    # entry (nothing on top), beside the paper's NSR-VFT at tau 1 and the handover by the team's critic.
+    "held_out": (
+        Experiment("spread", "Held-out: mpe2 simple_spread (docs/examples/spread_task.py)", "Spread-v0", 100_000, 10,
+                   {"qmix": ("qmix", {}), "dvft_qmix": ("dvft_qmix", {}), "nsr_qmix": ("nsr_qmix", {}),
+                    "nsr_qmix_paper": ("nsr_qmix", PAPER_TAU_1),
+                    "nsr_qmix_handover_critic": ("nsr_qmix", CRITIC_HANDOVER)}, nsr_base={}),
+    ),
 }  # fmt: skip
 #: ``--budget small``: every run this long, with phases and learning starts to match.
 SMALL_BUDGET = {"n_timesteps": 2_000, "nsr_steps": 800, "pretrain_steps": 800, "learning_starts": 200}
