@@ -154,6 +154,30 @@ def test_the_distillation_loss_by_hand_and_its_fit():
     np.testing.assert_array_equal(agents.bias.detach()[1].numpy(), [0.0, 0.0])  # no gradient where unknown
 
 
+def test_distilling_the_experts_lead_only_by_hand():
+    distillation = ExpertValueDistillation()
+    distillation.add(np.zeros((2, 4)), np.array([[1.0, 3.0], [np.nan, np.nan]]))  # agent 0's expert: greedy 1
+    agents = Biases(2, 2)
+    # At zero values: max_a [q(a) + 0.8 (a != 1)] - q(1) = 0.8, over the one agent whose episode is on.
+    loss = distillation.fit(agents, lambda loss: None, n_steps=1, batch_size=4, target="lead", margin=0.8, seed=0)
+    assert loss == pytest.approx(0.8)
+    optimizer = th.optim.SGD(agents.parameters(), lr=0.1)
+
+    def step(loss: th.Tensor) -> None:
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    distillation.fit(agents, step, n_steps=100, batch_size=4, target="lead", margin=0.8, seed=0)
+    # Each step moves the two values 0.1 apart each way until the lead is the margin; then the loss is 0.
+    lead = agents.bias.detach()[0, 1] - agents.bias.detach()[0, 0]
+    assert 0.8 - 1e-5 <= lead.item() <= 1.0 + 1e-5
+    assert distillation.fit(agents, lambda loss: None, n_steps=1, batch_size=4, target="lead", seed=0) == pytest.approx(0.0, abs=1e-5)
+    np.testing.assert_array_equal(agents.bias.detach()[1].numpy(), [0.0, 0.0])
+    with pytest.raises(ValueError, match="target"):
+        distillation.fit(agents, step, n_steps=1, batch_size=4, target="actions")
+
+
 def stub_expert_router(env: gym.Env) -> NSRRouter:
     return NSRRouter(env, experts=[Constant(EXPERT_Q[0]), Constant(EXPERT_Q[1])])
 
@@ -202,3 +226,5 @@ def test_invalid_handover_arguments():
         NSRVDN("MlpPolicy", "GridWorldMap1-v0", nsr_handover="values")
     with pytest.raises(ValueError, match="nsr_distil_steps"):
         NSRVDN("MlpPolicy", "GridWorldMap1-v0", nsr_distil_steps=-1)
+    with pytest.raises(ValueError, match="nsr_distil_target"):
+        NSRVDN("MlpPolicy", "GridWorldMap1-v0", nsr_distil_target="actions")

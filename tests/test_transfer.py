@@ -20,8 +20,9 @@ import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.transfer import NSRCollector, NSRModel, expert_router, n_step_returns, nsr_distance
-from sb3_nsr.transfer.nsr_vft import large_margin_loss, q_filter, runs_alone
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
+from sb3_nsr.transfer.handover import large_margin_loss, q_filter
+from sb3_nsr.transfer.nsr_vft import runs_alone
 from wrappers import NSRRouter
 from wrappers.info_keys import EXECUTED_ACTION
 

@@ -1,10 +1,16 @@
 """
-The state-by-state handover of NSR-VFT (an extension, ``NSRVDN(nsr_handover="critic")``): the router hands an
-agent to its expert only where the team's own critic agrees with the expert (:meth:`wrappers.NSRRouter.taken_over`),
-so a state the team has learned to do better in is the team's, whatever ``tau`` says. For that the critic must
-start from the experts' values, or it would disagree everywhere and route nothing from the start: at the NSR
-phase's end the team's agent networks are fitted to the experts' q-values of the phase's states
-(:class:`ExpertValueDistillation`, as DVFT distils them, but before the team acts).
+How NSR-VFT's team takes states over from its experts, beyond the paper's tau (all extensions):
+
+* DQfD's margin on the routed steps (:func:`large_margin_loss`), which may let go where the team's critic prefers
+  another action (:func:`q_filter`);
+* the handover by the team's own critic (``NSRVDN(nsr_handover="critic")``): the router hands an agent to its
+  expert only where the team's critic agrees with the expert (:meth:`wrappers.NSRRouter.taken_over`), so a state
+  the team has learned to do better in is the team's, whatever tau says; the routers read a snapshot of it
+  (:class:`TeamCritic`);
+* for that the critic must start from the experts, or it would disagree nearly everywhere and route nothing from
+  the start: at the NSR phase's end the team's agent networks are fitted to the experts on the phase's states
+  (:class:`ExpertValueDistillation`): to their q-values, as DVFT distils them but before the team acts, or only to
+  their greedy actions' lead.
 """
 
 from __future__ import annotations
@@ -20,6 +26,43 @@ from sb3_nsr.common.policies import AgentQNetworks
 #: ``nsr_handover``: by ``tau`` alone (the paper's), or also by the team's own critic.
 TAU, CRITIC = "tau", "critic"
 HANDOVERS = (TAU, CRITIC)
+#: ``nsr_distil_target``: the experts' q-values of every action, or only their greedy action's lead (the margin).
+VALUES, LEAD = "values", "lead"
+DISTIL_TARGETS = (VALUES, LEAD)
+
+
+def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) -> th.Tensor:
+    """
+    The Q-filter (Nair et al., "Overcoming Exploration in Reinforcement Learning with Demonstrations", ICRA 2018)
+    on the routed pairs: keep an (agent, transition) pair for the margin only where the team's own critic values
+    the expert's action there at least as high as any other action. Where the critic has learned that another
+    action does better, the margin lets go and the team's values decide: the team takes that state over.
+
+    :param critic_values: the critic's ``q_i(o_i, .)`` (the target network's), (batch, n_agents, n_actions)
+    :param actions: the executed (the experts') actions, (batch, n_agents)
+    :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
+    :return: ``routed`` with the pairs the critic disagrees on set to 0
+    """
+    expert_value = critic_values.gather(2, actions.long().unsqueeze(2)).squeeze(2)
+    return routed * (expert_value >= critic_values.max(dim=2).values).to(routed.dtype)
+
+
+def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float) -> th.Tensor:
+    """
+    DQfD's supervised large-margin loss (Hester et al., AAAI 2018, eq. 2) on each agent's own values, over the
+    routed (agent, transition) pairs only: ``max_a [q_i(o_i, a) + margin * (a != a_E)] - q_i(o_i, a_E)``, where
+    ``a_E`` is the expert's action, the one stored. It is 0 once the expert's action leads every other by at least
+    ``margin``, so that the team's greedy action is the expert's where the experts acted.
+
+    :param agent_values: ``q_i(o_i, .)``, (batch, n_agents, n_actions)
+    :param actions: the executed actions, (batch, n_agents)
+    :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
+    :return: the mean over the routed pairs (0 where there are none)
+    """
+    expert = actions.long().unsqueeze(2)
+    margins = th.full_like(agent_values, margin).scatter(2, expert, 0.0)
+    gaps = (agent_values + margins).max(dim=2).values - agent_values.gather(2, expert).squeeze(2)
+    return (gaps * routed).sum() / routed.sum().clamp(min=1.0)
 
 
 class TeamCritic:
@@ -44,8 +87,13 @@ class TeamCritic:
 class ExpertValueDistillation:
     """
     The NSR phase's states as the team sees them, each with its experts' q-values there, and the fit of the
-    team's agent networks to them: least squares on every action of every agent whose own episode is on (DVFT's
-    distillation, on the states the experts visit rather than on the executed actions).
+    team's agent networks to them, over the agents whose own episode is on:
+
+    * ``"values"``: least squares on every action (DVFT's distillation, on the states the experts visit rather
+      than on the executed actions), so the team starts with the source tasks' values;
+    * ``"lead"``: DQfD's margin (:func:`large_margin_loss`) on the experts' greedy actions, so the team's greedy
+      actions are the experts' while its values stay its own, not the source tasks' (optimistic where the team
+      task differs).
     """
 
     def __init__(self) -> None:
@@ -67,26 +115,36 @@ class ExpertValueDistillation:
         gradient_step: Callable[[th.Tensor], None],
         n_steps: int,
         batch_size: int,
+        target: str = VALUES,
+        margin: float = 0.8,
         seed: int | None = None,
     ) -> float:
         """
         ``n_steps`` steps of ``gradient_step`` (the learner's optimizer) on minibatches of the states.
 
+        :param target: ``"values"`` or ``"lead"``
+        :param margin: with ``"lead"``, by how much the expert's action must lead the others
         :return: the mean loss of the last 100 steps
         """
+        if target not in DISTIL_TARGETS:
+            raise ValueError(f"target must be one of {DISTIL_TARGETS}, got {target!r}")
         device = next(agents.parameters()).device
         obs = th.as_tensor(np.stack(self.team_obs), device=device)
         targets = th.as_tensor(np.stack(self.expert_q_values), device=device)
         known = ~th.isnan(targets)
         targets = targets.nan_to_num()
+        greedy, active = targets.argmax(dim=2), known.all(dim=2).float()
         generator = th.Generator(device=device)
         if seed is not None:
             generator.manual_seed(seed)
         losses = []
         for _ in range(n_steps):
             batch = th.randint(len(obs), (batch_size,), generator=generator, device=device)
-            errors = (agents(obs[batch]) - targets[batch]) * known[batch]
-            loss = (errors**2).sum() / known[batch].sum().clamp(min=1)
+            values = agents(obs[batch])
+            if target == VALUES:
+                loss = (((values - targets[batch]) * known[batch]) ** 2).sum() / known[batch].sum().clamp(min=1)
+            else:
+                loss = large_margin_loss(values, greedy[batch], active[batch], margin)
             gradient_step(loss)
             losses.append(loss.item())
         return float(np.mean(losses[-100:])) if losses else float("nan")

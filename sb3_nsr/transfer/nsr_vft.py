@@ -19,7 +19,7 @@ from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
 from sb3_nsr.registration import team_tasks
 from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
-from sb3_nsr.transfer.handover import CRITIC, HANDOVERS, ExpertValueDistillation, TeamCritic
+from sb3_nsr.transfer.handover import CRITIC, DISTIL_TARGETS, HANDOVERS, ExpertValueDistillation, TeamCritic, large_margin_loss, q_filter
 from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel, two_class_threshold
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
@@ -53,22 +53,6 @@ def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> 
     return float(sorted_distances[count - 1]) if count > 0 else 0.0
 
 
-def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) -> th.Tensor:
-    """
-    The Q-filter (Nair et al., "Overcoming Exploration in Reinforcement Learning with Demonstrations", ICRA 2018)
-    on the routed pairs: keep an (agent, transition) pair for the margin only where the team's own critic values
-    the expert's action there at least as high as any other action. Where the critic has learned that another
-    action does better, the margin lets go and the team's values decide: the team takes that state over.
-
-    :param critic_values: the critic's ``q_i(o_i, .)`` (the target network's), (batch, n_agents, n_actions)
-    :param actions: the executed (the experts') actions, (batch, n_agents)
-    :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
-    :return: ``routed`` with the pairs the critic disagrees on set to 0
-    """
-    expert_value = critic_values.gather(2, actions.long().unsqueeze(2)).squeeze(2)
-    return routed * (expert_value >= critic_values.max(dim=2).values).to(routed.dtype)
-
-
 def runs_alone(slot: int, fraction: float) -> bool:
     """
     Whether the team runs episode slot ``slot`` without the router (``nsr_team_fraction``). Slots are numbered
@@ -77,24 +61,6 @@ def runs_alone(slot: int, fraction: float) -> bool:
     episodes that is exact after every few slots whatever ``n_envs`` is, without a random draw.
     """
     return math.floor((slot + 1) * fraction) > math.floor(slot * fraction)
-
-
-def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float) -> th.Tensor:
-    """
-    DQfD's supervised large-margin loss (Hester et al., AAAI 2018, eq. 2) on each agent's own values, over the
-    routed (agent, transition) pairs only: ``max_a [q_i(o_i, a) + margin * (a != a_E)] - q_i(o_i, a_E)``, where
-    ``a_E`` is the expert's action, the one stored. It is 0 once the expert's action leads every other by at least
-    ``margin``, so that the team's greedy action is the expert's where the experts acted.
-
-    :param agent_values: ``q_i(o_i, .)``, (batch, n_agents, n_actions)
-    :param actions: the executed actions, (batch, n_agents)
-    :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
-    :return: the mean over the routed pairs (0 where there are none)
-    """
-    expert = actions.long().unsqueeze(2)
-    margins = th.full_like(agent_values, margin).scatter(2, expert, 0.0)
-    gaps = (agent_values + margins).max(dim=2).values - agent_values.gather(2, expert).squeeze(2)
-    return (gaps * routed).sum() / routed.sum().clamp(min=1.0)
 
 
 class NSRValueTransfer(RoutedTeam):
@@ -188,6 +154,9 @@ class NSRValueTransfer(RoutedTeam):
     :param nsr_distil_steps: at the NSR phase's end, this many gradient steps fit the team's agent networks to the
         experts' q-values of the phase's states (:class:`sb3_nsr.transfer.handover.ExpertValueDistillation`), and
         the target network is synchronised, an extension; 0 for none
+    :param nsr_distil_target: what the team's agent networks are fitted to: ``"values"``, the experts' q-values of
+        every action, or ``"lead"``, only their greedy actions' lead by ``expert_margin`` (DQfD's margin), so that
+        the team's greedy actions are the experts' while its values stay its own
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
@@ -233,6 +202,7 @@ class NSRValueTransfer(RoutedTeam):
         nsr_team_fraction: float = 0.0,
         nsr_handover: str = "tau",
         nsr_distil_steps: int = 0,
+        nsr_distil_target: str = "values",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -252,6 +222,8 @@ class NSRValueTransfer(RoutedTeam):
         if nsr_handover not in HANDOVERS:
             raise ValueError(f"nsr_handover must be one of {HANDOVERS}, got {nsr_handover!r}")
         check_ranges(nsr_distil_steps=nsr_distil_steps)
+        if nsr_distil_target not in DISTIL_TARGETS:
+            raise ValueError(f"nsr_distil_target must be one of {DISTIL_TARGETS}, got {nsr_distil_target!r}")
         check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps, imitation_coef=imitation_coef,
                      expert_margin=expert_margin, nsr_team_fraction=nsr_team_fraction)  # fmt: skip
         if nsr_patience is not None:
@@ -274,6 +246,7 @@ class NSRValueTransfer(RoutedTeam):
         self.nsr_team_fraction = nsr_team_fraction
         self.nsr_handover = nsr_handover
         self.nsr_distil_steps = nsr_distil_steps
+        self.nsr_distil_target = nsr_distil_target
         #: with nsr_distil_steps: the NSR phase's states and their experts' q-values, until the phase ends
         self.nsr_distillation = ExpertValueDistillation()
         #: with nsr_team_fraction: each training env's episodes finished since the NSR phase (saved with the model)
@@ -505,7 +478,8 @@ class NSRValueTransfer(RoutedTeam):
         """With ``nsr_distil_steps``: fit the team's agent networks to the experts' q-values of the NSR phase's
         states, then synchronise the target network."""
         if self.nsr_distil_steps and len(self.nsr_distillation):
-            loss = self.nsr_distillation.fit(self.q_net.agents, self.gradient_step, self.nsr_distil_steps, self.batch_size, self.seed)
+            loss = self.nsr_distillation.fit(self.q_net.agents, self.gradient_step, self.nsr_distil_steps, self.batch_size,
+                                             self.nsr_distil_target, self.expert_margin, self.seed)  # fmt: skip
             polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), 1.0)
             self.logger.record("nsr/distil_loss", loss)
             self.logger.record("nsr/distil_samples", len(self.nsr_distillation))
