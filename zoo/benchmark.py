@@ -212,11 +212,12 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
     # Issue 30's held-out tasks, never used to choose a default: a user's task, declared by a module of
     # --gym-packages, its experts in $SB3_NSR_EXPERT_DIR. Each learner as a user gets it, the yaml `default`
     # entry (nothing on top), beside the paper's NSR-VFT at tau 1 and the handover by the team's critic.
-    "held_out": (
-        Experiment("spread", "Held-out: mpe2 simple_spread (docs/examples/spread_task.py)", "Spread-v0", 100_000, 10,
+    "held_out": tuple(
+        Experiment(name, f"Held-out: mpe2 simple_spread, {n} agents (docs/examples/spread_task.py)", env_id, 100_000, 10,
                    {"qmix": ("qmix", {}), "dvft_qmix": ("dvft_qmix", {}), "nsr_qmix": ("nsr_qmix", {}),
                     "nsr_qmix_paper": ("nsr_qmix", PAPER_TAU_1),
-                    "nsr_qmix_handover_critic": ("nsr_qmix", CRITIC_HANDOVER)}, nsr_base={}),
+                    "nsr_qmix_handover_critic": ("nsr_qmix", CRITIC_HANDOVER)}, nsr_base={})
+        for name, n, env_id in (("spread", 2, "Spread-v0"), ("spread3", 3, "Spread3-v0"))
     ),
 }  # fmt: skip
 #: ``--budget small``: every run this long, with phases and learning starts to match.

@@ -1,7 +1,7 @@
 """
-A team task of a user's, from a third-party package: mpe2's ``simple_spread`` (two agents, two landmarks), with
-one-agent sources. It is a held-out task of issue 30: declared here, its experts trained by the zoo, and never
-used to choose a default.
+Team tasks of a user's, from a third-party package: mpe2's ``simple_spread`` with one-agent sources, two agents
+and two landmarks (``Spread-v0``) or three of each (``Spread3-v0``). They are issue 30's held-out tasks: declared
+here, their expert trained by the zoo, and never used to choose a default.
 
 Each agent is given a landmark, ``agent_i`` the ``i``-th, and its local view is what the one-agent
 ``simple_spread`` (one agent, one landmark) shows: its velocity, its position, and where its landmark lies from it.
@@ -66,8 +66,8 @@ class SpreadTask(BaseParallelWrapper):
         return observations, rewards, terminations, truncations, self._with_views(observations, dict(infos))
 
 
-def team_task(max_cycles: int = 25, local_ratio: float = 0.5, render_mode: str | None = None) -> SpreadTask:
-    return SpreadTask(N_AGENTS, max_cycles, local_ratio, render_mode)
+def team_task(n_agents: int = N_AGENTS, max_cycles: int = 25, local_ratio: float = 0.5, render_mode: str | None = None) -> SpreadTask:
+    return SpreadTask(n_agents, max_cycles, local_ratio, render_mode)
 
 
 def source_task(max_cycles: int = 25, render_mode: str | None = None) -> SpreadTask:
@@ -78,6 +78,8 @@ def source_task(max_cycles: int = 25, render_mode: str | None = None) -> SpreadT
 sb3_nsr.register_team_task(
     "Spread-v0",
     team_task,
-    sources={agent: "SpreadSource-v0" for agent in (f"agent_{i}" for i in range(N_AGENTS))},
+    sources={f"agent_{i}": "SpreadSource-v0" for i in range(N_AGENTS)},  # every agent's expert is the one-agent task's
     source_envs={"SpreadSource-v0": functools.partial(source_task)},
 )
+sb3_nsr.register_team_task("Spread3-v0", functools.partial(team_task, n_agents=3),
+                           sources={f"agent_{i}": "SpreadSource-v0" for i in range(3)})  # fmt: skip
