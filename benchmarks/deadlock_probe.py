@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from zoo.benchmark import CRITIC_HANDOVER, SCALE_FREE_Q_FILTER
+from zoo.benchmark import CRITIC_HANDOVER, CRITIC_HANDOVER_LEAD, SCALE_FREE_Q_FILTER
 
 CORRIDOR_ID = "DeadlockCorridor-v0"
 #: The NSR-QMIX variants, as overrides of the classes' defaults (``nsr_qmix_default``); plain QMIX is ``qmix``.
@@ -36,8 +36,8 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: phase's states, and an action the expert valued as high as its own counted as agreeing. ``_handover_critic``
 #: is that handover as the library has it (``nsr_handover="critic"``, ``nsr_distil_steps``), at tau 1, and with tau
 #: from a routed fraction of the NSR phase's states, all of them (``_all``) or held and then decaying
-#: (``_fraction_held``), as ``zoo.benchmark.CRITIC_HANDOVERS``, and with only the experts' greedy actions' lead
-#: distilled (``_lead``).
+#: (``_fraction_held``), and with only the experts' greedy actions' lead distilled (``_lead``,
+#: ``zoo.benchmark.CRITIC_HANDOVER_LEAD``).
 #: The rows of ``results_exploration_from_step_0.csv`` were measured before the team's exploration schedule began
 #: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
 ROUTE_NOTHING = {"nsr_tau": 0.0}
@@ -53,7 +53,7 @@ NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_handover_critic": CRITIC_HANDOVER,
     "nsr_qmix_handover_critic_all": {**CRITIC_HANDOVER, "nsr_tau": "auto", "nsr_routed_fraction": 1.0},
     "nsr_qmix_handover_critic_fraction_held": {**CRITIC_HANDOVER, "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2"},
-    "nsr_qmix_handover_critic_lead": {**CRITIC_HANDOVER, "nsr_distil_target": "lead"},
+    "nsr_qmix_handover_critic_lead": CRITIC_HANDOVER_LEAD,
     "nsr_qmix_scale_free_q_filter": {"scale_free": True},
     "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
 }

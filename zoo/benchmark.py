@@ -172,18 +172,15 @@ SCALE_FREE_Q_FILTER = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr
 SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for algo in ("nsr_vdn", "nsr_qmix")}
 
 #: Issue 30's handover by the team's own critic (``nsr_handover="critic"``): the router routes only where, besides
-#: ``D <= tau``, the team's target critic agrees with the expert, and the critic starts from the experts' values
-#: (``nsr_distil_steps``), with no margin, the early phase, half the training episodes the team's and the executed
-#: bootstrap; at the entry's tau (``_handover_critic``), or with tau from a routed fraction of the NSR phase's
-#: states, all of them (``_all``: the critic alone hands over) or held and then decaying (``_fraction_held``).
+#: ``D <= tau``, the team's target critic agrees with the expert, and the critic starts from the experts
+#: (``nsr_distil_steps``: fitted to their q-values), with no margin, the early phase, half the training episodes the
+#: team's and the executed bootstrap. ``_lead``: only the experts' greedy actions' lead is distilled
+#: (``nsr_distil_target="lead"``), so that the team's values stay its own; on the deadlock corridor it solved 4 of
+#: 5 seeds where the distilled values solved 2 (``benchmarks/deadlock_probe.py``).
 CRITIC_HANDOVER = {"nsr_handover": "critic", "nsr_distil_steps": 10_000, "imitation_coef": 0.0, "nsr_patience": 2,
                    "nsr_team_fraction": 0.5, "nsr_bootstrap": "executed"}  # fmt: skip
-CRITIC_HANDOVERS = {
-    f"{algo}_handover_critic{suffix}": (algo, {**CRITIC_HANDOVER, **tau})
-    for algo in ("nsr_vdn", "nsr_qmix")
-    for suffix, tau in (("", {}), ("_all", {"nsr_tau": "auto", "nsr_routed_fraction": 1.0}),
-                        ("_fraction_held", {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2"}))
-}  # fmt: skip
+CRITIC_HANDOVER_LEAD = {**CRITIC_HANDOVER, "nsr_distil_target": "lead"}
+CRITIC_HANDOVERS = {f"{algo}_handover_critic_lead": (algo, CRITIC_HANDOVER_LEAD) for algo in ("nsr_vdn", "nsr_qmix")}
 
 #: The paper's tau on predator-prey and Pac-Man, whose yaml entries ship the routed fraction instead.
 PAPER_TAU_1 = {**PAPER_NSR_VFT, "nsr_tau": 1.0}
@@ -216,7 +213,7 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
         Experiment(name, f"Held-out: mpe2 simple_spread, {n} agents (docs/examples/spread_task.py)", env_id, 100_000, 10,
                    {"qmix": ("qmix", {}), "dvft_qmix": ("dvft_qmix", {}), "nsr_qmix": ("nsr_qmix", {}),
                     "nsr_qmix_paper": ("nsr_qmix", PAPER_TAU_1),
-                    "nsr_qmix_handover_critic": ("nsr_qmix", CRITIC_HANDOVER)}, nsr_base={})
+                    "nsr_qmix_handover_critic_lead": ("nsr_qmix", CRITIC_HANDOVER_LEAD)}, nsr_base={})
         for name, n, env_id in (("spread", 2, "Spread-v0"), ("spread3", 3, "Spread3-v0"))
     ),
 }  # fmt: skip
