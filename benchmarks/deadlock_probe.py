@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from zoo.benchmark import CRITIC_HANDOVER, CRITIC_HANDOVER_LEAD, SCALE_FREE_Q_FILTER
+from zoo.runs import EVAL_SEED_OFFSET
 
 CORRIDOR_ID = "DeadlockCorridor-v0"
 #: The NSR-QMIX variants, as overrides of the classes' defaults (``nsr_qmix_default``); plain QMIX is ``qmix``.
@@ -109,7 +110,7 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
     if variant == "qmix":
         model = QMIX("MlpPolicy", corridor_env(seed, 4, routed=False), seed=seed)
         model.learn(steps)
-        row["team_alone_return"] = evaluate_policy(model, corridor_env(10_000 + seed, 1, routed=False), n_eval_episodes=1)[0]
+        row["team_alone_return"] = evaluate_policy(model, corridor_env(EVAL_SEED_OFFSET + seed, 1, routed=False), n_eval_episodes=1)[0]
         return row
     params = dict(NSR_VARIANTS[variant])
     if params.pop("scale_free", False):
@@ -128,7 +129,7 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
 
     checks = Checks()
     model.learn(steps, callback=checks)
-    team_env = corridor_env(10_000 + seed, 1, routed=True)
+    team_env = corridor_env(EVAL_SEED_OFFSET + seed, 1, routed=True)
     team_env.env_method("set_mode", TEAM)
     row.update(team_alone_return=evaluate_policy(model, team_env, n_eval_episodes=1)[0], nsr_phase_steps=model.nsr_phase_steps,
                routed_fraction=round(model.routed_fraction, 4), routed_before_crossing_first=checks.fractions[0],

@@ -31,6 +31,8 @@ from pettingzoo import ParallelEnv
 
 from wrappers import JointEnv, SingleAgentEnv
 
+#: How far below ``solved_return`` a mean return still counts as solved (:attr:`TeamTask.solved_threshold`).
+SOLVED_MARGIN = 0.1
 #: A factory of a task: keyword arguments (those of ``gym.make``) -> a PettingZoo ``ParallelEnv``.
 TaskFactory = Callable[..., ParallelEnv]
 
@@ -55,6 +57,12 @@ class TeamTask:
     opponents: tuple[str, ...] = ()
     solved_return: float | None = None
     nsr_reset_options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def solved_threshold(self) -> float | None:
+        """The mean return from which an evaluation counts as solved: ``solved_return`` less a margin for the
+        rounding of a mean of floats (``StopTrainingOnRewardThreshold``'s ``reward_threshold``)."""
+        return None if self.solved_return is None else self.solved_return - SOLVED_MARGIN
 
     @property
     def source_ids(self) -> tuple[str, ...]:

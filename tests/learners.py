@@ -10,7 +10,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
 from sb3_nsr.common.value_decomposition import ValueDecomposition
-from sb3_nsr.transfer.experts import expert_networks
+from sb3_nsr.transfer.expert_networks import expert_networks
 from wrappers import NSRRouter
 
 ENV_ID = "GridWorldMap1-v0"

@@ -265,8 +265,11 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 40 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert len(jobs) == 44 and {job.algo for job in jobs} == {"nsr_qmix"}
     paper = benchmark.PAPER_NSR_VFT
+    for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):  # the critic's handover, at the entry's tau
+        handover = overrides[experiment, "nsr_qmix_handover_critic_lead"]
+        assert handover == {**paper, **benchmark.CRITIC_HANDOVER_LEAD, "n_timesteps": handover["n_timesteps"]}
     # The scale-free candidate: the same keys on every task, the executed bootstrap even where the entry is greedy.
     for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):
         candidate = overrides[experiment, "nsr_qmix_scale_free_q_filter"]
@@ -325,3 +328,14 @@ def test_goals_table_judges_each_nsr_learners_team_alone_by_the_yardstick():
     # A learner without a team-alone curve gets no verdict on the team alone.
     lines = benchmark.goals_table(experiment, {"nsr_vdn": routed}, {}, 0.0, {"vdn": plain, "dvft_vdn": dvft}, reps=100)
     assert "no team-alone curve" in lines[-1]
+
+
+def test_the_held_out_suite_runs_each_learner_as_a_user_gets_it(tmp_path):
+    jobs = benchmark.plan(benchmark.SUITES["held_out"], 1, "full", tmp_path)
+    overrides = {(job.experiment, job.label): job.overrides for job in jobs}
+    assert {job.env_id for job in jobs} == {"Spread-v0", "Spread3-v0"}
+    for experiment in ("spread", "spread3"):
+        # The yaml `default` entry as it is: nothing of the paper's NSR-VFT on top.
+        assert overrides[experiment, "nsr_qmix"] == overrides[experiment, "qmix"] == {"n_timesteps": 100_000}
+        assert overrides[experiment, "nsr_qmix_paper"] == {**benchmark.PAPER_TAU_1, "n_timesteps": 100_000}
+        assert overrides[experiment, "nsr_qmix_handover_critic_lead"] == {**benchmark.CRITIC_HANDOVER_LEAD, "n_timesteps": 100_000}

@@ -449,6 +449,7 @@ def test_human_render_shows_the_rgb_frame_scaled_up():
     assert not pygame.display.get_init()
 
 
+@pytest.mark.slow  # a steps/s figure measures the machine as much as the code: run by hand, beside BENCHMARKS.md
 def test_bare_env_speed():
     env = gridworld_v0.parallel_env(map_name="map2", random_starts=True)
     env.reset(seed=0)

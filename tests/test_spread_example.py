@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -41,3 +43,16 @@ def test_the_source_passes_check_env_and_the_trained_expert_loads():
     assert experts[0] is experts[1]  # both agents' source task is one
     actions, _ = experts[0].predict(np.zeros((3, 6), np.float32), deterministic=True)
     assert actions.shape == (3,)
+
+
+def test_the_zoo_trains_the_critic_s_handover_on_it_with_the_trained_expert(tmp_path):
+    root = Path(__file__).resolve().parents[1]
+    command = ["zoo.train", "--algo", "nsr_qmix", "--env", "Spread-v0", "-n", "800", "--eval-freq", "400",
+               "--eval-episodes", "2", "--expert-dir", str(EXPERTS), "--gym-packages", "docs.examples.spread_task",
+               "-f", str(tmp_path), "-params", "nsr_steps:300", "learning_starts:100", "nsr_handover:critic",
+               "nsr_distil_steps:50", "nsr_distil_target:lead"]  # fmt: skip
+    result = subprocess.run([sys.executable, "-m", *command], cwd=root, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    run_folder = tmp_path / "nsr_qmix" / "Spread-v0_1"
+    for evaluations in ("evaluations.npz", "team_alone/evaluations.npz"):
+        assert list(np.load(run_folder / evaluations)["timesteps"]) == [400, 800]

@@ -78,6 +78,7 @@ def test_register_layout_declares_a_team_id_and_its_source_ids():
     task = sb3_nsr.register_layout("TinyTest", SMALL_MAP)
     assert (task.env_id, task.source_ids) == ("TinyTest-v0", ("TinyTestRobot1-v0", "TinyTestRobot2-v0"))
     assert sb3_nsr.team_task("TinyTest-v0") is task and task.solved_return == 20.0
+    assert task.solved_threshold == pytest.approx(19.9)  # a mean return counts as solved from here
     assert task.nsr_reset_options == {"random_starts": True}
     assert gym.make("TinyTest-v0").unwrapped.parallel_env.layout.walls.shape == (5, 7)
     assert gym.make("TinyTestRobot2-v0").unwrapped.parallel_env.possible_agents == ["robot_2"]

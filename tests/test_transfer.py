@@ -1,4 +1,4 @@
-"""The transfer methods (issue 6): N-step returns, the NSR collector and model, the NSR router, DVFT's loss,
+"""The transfer methods (issue 6): N-step returns, the NSR collector and model, DVFT's loss,
 NSR-VFT's phases, save/load and argument checks."""
 
 from __future__ import annotations
@@ -19,48 +19,15 @@ from stable_baselines3.common.utils import LinearSchedule
 import sb3_nsr  # noqa: F401  (registers the ids)
 from sb3_nsr import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.common.torch_layers import SmallCNN
-from sb3_nsr.transfer import NSRCollector, NSRModel, expert_router, n_step_returns, nsr_distance
+from sb3_nsr.transfer import NSRCollector, NSRModel, expert_router, n_step_returns
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
 from sb3_nsr.transfer.handover import large_margin_loss, q_filter
 from sb3_nsr.transfer.nsr_vft import runs_alone
+from stubs import EXPERT_Q, GREEDY, routed_vec_env, stub_experts
 from wrappers import NSRRouter
 from wrappers.info_keys import EXECUTED_ACTION
 
 SMALL = dict(learning_starts=50, buffer_size=2_000, batch_size=16, train_freq=4, target_update_interval=100)
-N_ACTIONS = 5
-
-# Stub experts: fixed q-values per agent. Agent 0: greedy action 3, max 1.0; agent 1: greedy action 0, max 1.0.
-EXPERT_Q = np.array([[0.0, 0.2, 0.4, 1.0, 0.1], [1.0, 0.0, -0.5, 0.3, 0.5]])
-GREEDY = EXPERT_Q.argmax(axis=1)  # [3, 0]
-# Stub NSR values: D = |R - max q| = [|1.5 - 1|, |3 - 1|] = [0.5, 2.0] (exact in binary floating point).
-NSR_VALUES = np.array([1.5, 3.0])
-DISTANCE = np.array([0.5, 2.0])
-
-
-class StubNetwork:
-    """A batch of views -> fixed outputs (batch, len(outputs)); records the views it was called with."""
-
-    def __init__(self, outputs):
-        self.outputs = np.asarray(outputs, dtype=np.float64)
-        self.calls: list[np.ndarray] = []
-
-    def __call__(self, views):
-        views = np.asarray(views)
-        self.calls.append(views.copy())
-        return np.tile(self.outputs, (len(views), 1))
-
-
-def stub_experts():
-    return [StubNetwork(EXPERT_Q[0]), StubNetwork(EXPERT_Q[1])]
-
-
-def stub_nsr(values=NSR_VALUES):
-    return [StubNetwork([values[0]]), StubNetwork([values[1]])]
-
-
-def routed_vec_env(n_envs=1, **router_kwargs):
-    return make_vec_env("GridWorldMap1-v0", n_envs=n_envs, seed=0, wrapper_class=NSRRouter,
-                        wrapper_kwargs=dict(experts=stub_experts(), **router_kwargs))
 
 
 # ------------------------------------------------------------------------------------------- n-step returns
@@ -262,185 +229,6 @@ def test_nsr_model_numpy_networks_on_image_views(extractor):
     np.testing.assert_allclose(torch_out[:, 1], manual[:, 0].numpy(), rtol=1e-6)
     for i, network in enumerate(model.numpy_networks()):
         np.testing.assert_allclose(network(views[:, i])[:, 0], torch_out[:, i], rtol=1e-5, atol=1e-6)
-
-
-def test_nsr_distance():
-    q = np.array([[0.0, 2.0, 1.0], [-1.0, -3.0, -2.0]])
-    np.testing.assert_allclose(nsr_distance(np.array([0.5, 1.0]), q), [1.5, 2.0])
-
-
-# ------------------------------------------------------------------------------------------- router
-
-
-def make_router(**kwargs):
-    return NSRRouter(gym.make("GridWorldMap1-v0"), experts=kwargs.pop("experts", None) or stub_experts(), **kwargs)
-
-
-TEAM_ACTION = np.array([1, 2])
-
-
-def _step_and_check_execution(router, action, expected_executed, seed=0):
-    """Step the router once from reset(seed) and check that the env executed ``expected_executed``."""
-    _, reset_info = router.reset(seed=seed)
-    obs, reward, terminated, truncated, info = router.step(action)
-    twin = gym.make("GridWorldMap1-v0")
-    twin.reset(seed=seed)
-    twin_obs, twin_reward, *_ = twin.step(np.asarray(expected_executed))
-    np.testing.assert_array_equal(info[EXECUTED_ACTION], expected_executed)
-    for key in obs:
-        np.testing.assert_array_equal(obs[key], twin_obs[key])
-    assert reward == twin_reward
-    return reset_info, info
-
-
-@pytest.mark.parametrize(("tau", "routed"), [(1.99, False), (2.0, True), (2.01, True), (0.4, False)])
-def test_router_joint_rule_routes_iff_max_distance_within_tau(tau, routed):
-    router = make_router(nsr_networks=stub_nsr(), tau=tau, rule="joint", mode="route")
-    expected = GREEDY if routed else TEAM_ACTION
-    _, info = _step_and_check_execution(router, TEAM_ACTION, expected)
-    assert info["routed"].tolist() == [routed, routed]
-    np.testing.assert_allclose(info["nsr_distance"], DISTANCE)
-    np.testing.assert_allclose(info["expert_values"], EXPERT_Q.max(axis=1))
-    np.testing.assert_allclose(info["expert_q_executed"], EXPERT_Q[[0, 1], expected])
-
-
-@pytest.mark.parametrize(("tau", "routed"), [(0.4, [False, False]), (0.5, [True, False]), (1.99, [True, False]), (2.0, [True, True])])
-def test_router_per_agent_rule_routes_each_agent(tau, routed):
-    router = make_router(nsr_networks=stub_nsr(), tau=tau, rule="per_agent", mode="route")
-    expected = np.where(routed, GREEDY, TEAM_ACTION)
-    _, info = _step_and_check_execution(router, TEAM_ACTION, expected)
-    assert info["routed"].tolist() == routed
-    np.testing.assert_allclose(info["nsr_distance"], DISTANCE)
-
-
-def test_router_evaluates_the_start_views_and_reports_episode_ends():
-    experts, nsr = stub_experts(), stub_nsr()
-    router = NSRRouter(gym.make("GridWorldMap1-v0", max_steps=3), experts=experts, nsr_networks=nsr, tau=10.0, mode="route")
-    router.configure(report_start_views=True)
-    _, info = router.reset(seed=0)
-    start = info["local_obs"]
-    _, _, _, _, info = router.step(TEAM_ACTION)
-    for i in range(2):
-        np.testing.assert_array_equal(experts[i].calls[0], start[i][None])
-        np.testing.assert_array_equal(nsr[i].calls[0], start[i][None])
-    np.testing.assert_array_equal(info["start_local_obs"], start)
-    assert "final_expert_values" not in info
-    next_start = info["local_obs"]
-    _, _, _, _, info = router.step(TEAM_ACTION)
-    np.testing.assert_array_equal(info["start_local_obs"], next_start)
-    _, _, terminated, truncated, info = router.step(TEAM_ACTION)
-    assert truncated and not terminated
-    np.testing.assert_allclose(info["final_expert_values"], EXPERT_Q.max(axis=1))
-    # The final values are the experts' on the last state.
-    for i in range(2):
-        np.testing.assert_array_equal(experts[i].calls[-1], info["local_obs"][i][None])
-    router.configure(report_start_views=False)
-    router.reset(seed=0)
-    assert "start_local_obs" not in router.step(TEAM_ACTION)[4]
-
-
-def test_router_reports_its_decision_at_the_next_state():
-    # Agent 0's NSR value alternates 1.5, 3.0, 1.5, ... per call: D = 0.5, 2.0, 0.5, ... With tau 1 and the
-    # per-agent rule agent 0 is routed every other step; agent 1 (D = 2) never.
-    values = iter([1.5, 3.0] * 10)
-
-    def nsr_agent_0(views):
-        return np.full((len(views), 1), next(values))
-
-    router = make_router(nsr_networks=[nsr_agent_0, stub_nsr()[1]], tau=1.0, rule="per_agent", mode="route")
-    router.reset(seed=0)
-    previous = None
-    for step in range(6):
-        info = router.step(TEAM_ACTION)[4]
-        assert info["routed"].tolist() == [step % 2 == 0, False]
-        if previous is not None:  # what the last step announced is what this step did
-            np.testing.assert_array_equal(previous["next_routed"], info["routed"])
-        np.testing.assert_array_equal(info["next_routed"], [step % 2 == 1, False])
-        np.testing.assert_array_equal(info["next_expert_action"], GREEDY)
-        previous = info
-    router.set_mode("team")
-    assert "next_routed" not in router.step(TEAM_ACTION)[4]
-
-
-def test_router_set_nsr_networks_and_configure_switch_routing():
-    router = make_router(nsr_networks=stub_nsr(), tau=1.0, mode="route")
-    router.reset(seed=0)
-    assert not router.step(TEAM_ACTION)[4]["routed"].any()  # max D = 2 > 1
-    router.set_nsr_networks(stub_nsr([1.0, 1.0]))  # D = [0, 0]
-    assert router.step(TEAM_ACTION)[4]["routed"].all()
-    router.set_nsr_networks(stub_nsr())
-    router.configure(tau=3.0)
-    assert router.step(TEAM_ACTION)[4]["routed"].all()
-    router.configure(tau=1.0, rule="per_agent")
-    assert router.step(TEAM_ACTION)[4]["routed"].tolist() == [True, False]
-    np.testing.assert_allclose(router.expert_q_values(np.zeros((2, 3, 7, 11), np.uint8)), EXPERT_Q)
-
-
-def test_router_experts_mode_with_probability_one_executes_the_greedy_actions():
-    router = make_router(mode="experts", expert_probability=1.0)
-    router.reset(seed=0)
-    for _ in range(20):
-        _, _, terminated, truncated, info = router.step(TEAM_ACTION)
-        np.testing.assert_array_equal(info[EXECUTED_ACTION], GREEDY)
-        assert info["routed"].all()
-        assert "nsr_distance" not in info
-        if terminated or truncated:
-            router.reset()
-
-
-def _experts_mode_run(seed, probability, n_steps=40):
-    router = make_router(mode="experts", expert_probability=probability)
-    router.reset(seed=seed)
-    executed, routed = [], []
-    for _ in range(n_steps):
-        _, _, terminated, truncated, info = router.step(TEAM_ACTION)
-        executed.append(info[EXECUTED_ACTION])
-        routed.append(info["routed"])
-        if terminated or truncated:
-            router.reset()
-    return np.array(executed), np.array(routed)
-
-
-def test_router_experts_mode_with_probability_zero_is_random_and_seeded():
-    executed, routed = _experts_mode_run(seed=3, probability=0.0)
-    assert not routed.any()
-    # Uniform random actions: neither the team's nor only the experts'.
-    assert len({tuple(a) for a in executed}) > 5
-    assert set(np.unique(executed)) <= set(range(N_ACTIONS)) and len(np.unique(executed)) == N_ACTIONS
-    again, _ = _experts_mode_run(seed=3, probability=0.0)
-    np.testing.assert_array_equal(executed, again)
-    other, _ = _experts_mode_run(seed=4, probability=0.0)
-    assert not np.array_equal(executed, other)
-
-
-def test_router_experts_mode_mixes_with_delta():
-    executed, routed = _experts_mode_run(seed=0, probability=0.5, n_steps=200)
-    assert 0.3 < routed.mean() < 0.7
-    np.testing.assert_array_equal(executed[routed], np.broadcast_to(GREEDY, routed.shape)[routed])
-
-
-def test_router_team_mode_passes_through():
-    router = make_router(mode="team")
-    for action in ([0, 4], [2, 3]):
-        _, info = _step_and_check_execution(router, np.array(action), np.array(action))
-        assert not info["routed"].any()
-        assert "nsr_distance" not in info
-        np.testing.assert_allclose(info["expert_values"], EXPERT_Q.max(axis=1))
-        np.testing.assert_allclose(info["expert_q_executed"], EXPERT_Q[[0, 1], action])
-
-
-def test_router_set_mode():
-    router = make_router()
-    assert router.mode == "team"
-    router.set_mode("experts", 0.25)
-    assert (router.mode, router.expert_probability) == ("experts", 0.25)
-    router.set_mode("team")
-    assert router.expert_probability == 0.25
-    with pytest.raises(ValueError, match="needs the NSR networks"):
-        router.set_mode("route")
-    router.set_nsr_networks(stub_nsr())
-    router.set_mode("route")
-    assert router.mode == "route"
 
 
 class RecordExecuted(BaseCallback):
@@ -742,37 +530,6 @@ def test_invalid_arguments():
         DVFTQMIX("MlpPolicy", make_vec_env("GridWorldMap1-v0", n_envs=1))
 
 
-def test_invalid_router_arguments():
-    with pytest.raises(ValueError, match="rule"):
-        make_router(rule="majority")
-    with pytest.raises(ValueError, match="mode"):
-        make_router(mode="auto")
-    with pytest.raises(ValueError, match="needs the NSR networks"):
-        make_router(mode="route")
-    with pytest.raises(ValueError, match="expert_probability"):
-        make_router(mode="experts", expert_probability=1.5)
-    with pytest.raises(ValueError, match="3 experts for a team of 2"):
-        make_router(experts=[*stub_experts(), StubNetwork(EXPERT_Q[0])])
-    with pytest.raises(ValueError, match="1 NSR networks"):
-        make_router(nsr_networks=stub_nsr()[:1])
-    router = make_router()
-    with pytest.raises(ValueError, match="rule"):
-        router.configure(rule="majority")
-    with pytest.raises(gym.error.ResetNeeded):
-        router.step(TEAM_ACTION)
-
-
-def test_router_configure_reroutes_the_current_state_without_evaluating_it_again():
-    router = make_router(nsr_networks=stub_nsr(), tau=1.0, mode="route")
-    router.reset(seed=0)
-    calls = []
-    networks = router.nsr_networks
-    router.nsr_networks = [lambda x, net=net: calls.append(1) or net(x) for net in networks]
-    router.configure(tau=3.0)  # max D = 2: the decision already made at this state now routes
-    assert not calls
-    assert router.step(TEAM_ACTION)[4]["routed"].all()
-
-
 class RecordTau(BaseCallback):
     """The routers' tau and the learner's scheduled one, at every step of the learning phase."""
 
@@ -843,12 +600,9 @@ def test_nsr_tau_auto_is_chosen_after_the_nsr_phase_and_saved(tmp_path):
         NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="median")
 
 
-def test_routed_fraction_threshold_and_routing_statistic_by_hand():
-    from sb3_nsr.transfer.nsr_vft import routed_fraction_threshold, routing_statistic
+def test_routed_fraction_threshold_by_hand():
+    from sb3_nsr.transfer.nsr_vft import routed_fraction_threshold
 
-    d = np.array([[0.5, 2.0], [1.0, np.nan], [3.0, 0.2], [np.nan, np.nan]])  # NaN: an agent that had finished
-    np.testing.assert_array_equal(routing_statistic(d, "joint"), [2.0, 1.0, 3.0])  # each state's largest D
-    np.testing.assert_array_equal(routing_statistic(d, "per_agent"), [0.5, 2.0, 1.0, 3.0, 0.2])
     sorted_d = np.arange(1.0, 11.0)  # D = 1, 2, ..., 10
     assert routed_fraction_threshold(sorted_d, 0.3) == 3.0  # 3 of the 10 states have D <= 3
     assert routed_fraction_threshold(sorted_d, 0.25) == 3.0  # at least a quarter: 3 states

@@ -2,6 +2,7 @@
 callbacks)."""
 
 import copy
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -275,10 +276,11 @@ def test_qmix_model_saved_with_the_older_network_layout_loads_and_trains_on():
 
 
 def test_nsr_qmix_of_the_paper_suite_loads_and_plays_its_episode():
-    """The suite's seed-0 grid model (saved before state_in) plays the episode of BENCHMARKS.md, Figure 6(b)."""
+    """A save file from before state_in loads: the paper suite's seed-0 grid model (a copy of
+    benchmarks/paper_full/runs/grid_map1/nsr_qmix/seed_0/model.zip) plays the episode of BENCHMARKS.md, Figure 6(b)."""
     from zoo.similarity import greedy_episode, load_trained_agent
 
-    model = load_trained_agent("benchmarks/paper_full/runs/grid_map1/nsr_qmix/seed_0/model.zip")
+    model = load_trained_agent(str(Path(__file__).parent / "data" / "nsr_qmix_map1_saved_before_state_in.zip"))
     episode = greedy_episode("GridWorldMap1-v0", None, model=model)
     assert episode["team_return"] == 20 and len(episode["routed"]) == 15
 
@@ -323,7 +325,8 @@ def test_four_envs(algo):
     model.learn(400)
     assert model.num_timesteps == 400
     assert model.replay_buffer.size() == 100  # one row holds the 4 envs' transitions of one step
-    assert len(model.ep_info_buffer) == 0 or "r" in model.ep_info_buffer[0]
+    # 100 steps of each env, episodes of at most 50 (map1's max_cycles): at least two episodes each, all monitored.
+    assert len(model.ep_info_buffer) >= 8 and all({"r", "l"} <= info.keys() for info in model.ep_info_buffer)
 
 
 def agent_networks(share_parameters: bool, activation_fn: type[th.nn.Module] = th.nn.ReLU) -> AgentQNetworks:

@@ -17,6 +17,44 @@ AgentNetwork = Callable[[np.ndarray], np.ndarray]
 # (batch, n_agents, n_actions).
 TeamCritic = Callable[[np.ndarray], np.ndarray]
 
+
+def nsr_distance(nsr_values: np.ndarray, expert_values: np.ndarray, agents_done: np.ndarray | None = None) -> np.ndarray:
+    """
+    ``D(s_i) = |R(s_i) - q_i(s_i, pi_i(s_i))|`` (the paper's Section 3.2): how far the NSR value of an agent's
+    local view lies from its expert's own value there, the expert's value of its greedy action.
+
+    :param nsr_values: ``R(s_i)``, any shape
+    :param expert_values: ``q_i(s_i, pi_i(s_i))`` (``q_values.max(axis=-1)``), the same shape
+    :param agents_done: where an agent's own episode is over: its ``D`` is NaN (it takes no part in routing)
+    """
+    distance = np.abs(np.asarray(nsr_values) - np.asarray(expert_values))
+    return distance if agents_done is None else np.where(agents_done, np.nan, distance)
+
+
+def routed_agents(distance: np.ndarray, tau: float, rule: str, agents_done: np.ndarray, taken_over: np.ndarray | None = None) -> np.ndarray:
+    """
+    The routing rule (Algorithm 2, line 15): per agent, whether it executes its expert's greedy action. With
+    ``rule="joint"`` (the paper's) every agent does when ``max_i D_i <= tau``; with ``"per_agent"`` each agent does
+    when its own ``D_i <= tau``. An agent the team has taken over (``taken_over``) counts as dissimilar; one whose
+    own episode is over is never routed and, with the joint rule, does not hold the others back.
+    """
+    similar = (distance <= tau) | agents_done
+    if taken_over is not None:
+        similar &= ~taken_over
+    return (similar.all() if rule == JOINT else similar) & ~agents_done
+
+
+def routing_statistic(distances: np.ndarray, rule: str) -> np.ndarray:
+    """What :func:`routed_agents` compares with tau, from ``D`` (n, n_agents) with NaN for finished agents: each
+    state's largest ``D`` (``"joint"``) or every agent's (``"per_agent"``); NaN left out."""
+    if rule == JOINT:
+        rows = ~np.isnan(distances).all(axis=1)
+        values = np.nanmax(distances[rows], axis=1)
+    else:
+        values = distances.ravel()
+    return values[~np.isnan(values)]
+
+
 def team_observations(obs: Any) -> np.ndarray | None:
     """The team's per-agent observations in a team env's observation (``"obs"`` of :class:`wrappers.JointEnv`'s
     ``Dict``; ``None`` in another env's, where no team critic can read them)."""
@@ -173,7 +211,7 @@ class NSRRouter(gym.Wrapper):
         """
         nsr = np.array([net(local_obs[i][None])[0, 0] for i, net in enumerate(self.nsr_networks)])
         # Agents whose own episode is over (a robot on its goal) take no part: the task ignores their actions.
-        distance = np.where(agents_done, np.nan, np.abs(nsr - q_values.max(axis=1)))
+        distance = nsr_distance(nsr, q_values.max(axis=1), agents_done)
         return distance, self._route(distance, agents_done, q_values, team_obs)
 
     def taken_over(self, team_obs: np.ndarray, q_values: np.ndarray, agents_done: np.ndarray) -> np.ndarray:
@@ -191,16 +229,11 @@ class NSRRouter(gym.Wrapper):
         return ~np.isclose(expert_value_of_team_greedy, q_values.max(axis=1)) & ~agents_done
 
     def _route(self, distance: np.ndarray, agents_done: np.ndarray, q_values: np.ndarray, team_obs: np.ndarray | None) -> np.ndarray:
-        routed = self._routed(distance, agents_done)
+        routed = routed_agents(distance, self.tau, self.rule, agents_done)
         if routed.any() and self.team_critic is not None and team_obs is not None:  # the critic only where D routes
-            routed = self._routed(distance, agents_done, self.taken_over(team_obs, q_values, agents_done))
+            taken_over = self.taken_over(team_obs, q_values, agents_done)
+            routed = routed_agents(distance, self.tau, self.rule, agents_done, taken_over)
         return routed
-
-    def _routed(self, distance: np.ndarray, agents_done: np.ndarray, taken_over: np.ndarray | None = None) -> np.ndarray:
-        similar = (distance <= self.tau) | agents_done
-        if taken_over is not None:
-            similar &= ~taken_over
-        return (similar.all() if self.rule == JOINT else similar) & ~agents_done
 
     def _decide(self, local_obs: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
         q_values = self.expert_q_values(local_obs)

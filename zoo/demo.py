@@ -57,8 +57,9 @@ def main(argv: list[str] | None = None) -> None:
     model, budget = shipped.model, shipped.n_timesteps
     transfer = hasattr(model, "configure_router")
     eval_env = shipped.make_eval_env(args.seed, render_mode="ansi")
-    solved_return = team_task(ENV_ID).solved_return
-    solved = StopTrainingOnRewardThreshold(reward_threshold=solved_return - 0.1)
+    task = team_task(ENV_ID)
+    solved_return = task.solved_return
+    solved = StopTrainingOnRewardThreshold(reward_threshold=task.solved_threshold)
     evaluation = RoutedEvalCallback(
         eval_env, callback_on_new_best=solved, eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0
     )

@@ -23,6 +23,7 @@ import numpy as np
 
 import sb3_nsr  # noqa: F401  (declares the shipped tasks)
 from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0
+from sb3_nsr.envs.grid_layout import MOVES
 from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
 from sb3_nsr.envs.opponents import use_expert_dir
 from sb3_nsr.registration import policy_ids
@@ -141,9 +142,6 @@ def _pellet_pacman_policy(obs: np.ndarray) -> int:
     nearest = min(map(tuple, pellets), key=lambda cell: from_me[cell])
     return _descend(walls, me, nearest)
 
-
-# (row, col) offsets of North, South, East, West, Stop: the action order of every grid task.
-MOVES = ((-1, 0), (1, 0), (0, 1), (0, -1), (0, 0))
 
 
 def _descend(walls: np.ndarray, start: tuple[int, int], target: tuple[int, int]) -> int:

@@ -199,8 +199,8 @@ def distance_table(env_id: str, nsr_networks, visits: np.ndarray | None = None) 
     import gymnasium as gym
 
     from sb3_nsr.envs.gridworld_v0 import bfs_distances
-    from sb3_nsr.transfer.experts import expert_networks
-    from sb3_nsr.transfer.nsr import nsr_distance
+    from sb3_nsr.transfer.expert_networks import expert_networks
+    from wrappers.nsr_router import nsr_distance
 
     layout = gym.make(env_id).unwrapped.parallel_env.layout
     doorway = np.min([np.where(d < 0, np.iinfo(np.int64).max, d) for d in (bfs_distances(layout.walls, c) for c in layout.doorways)], axis=0)
@@ -209,7 +209,7 @@ def distance_table(env_id: str, nsr_networks, visits: np.ndarray | None = None) 
     for i, (robot, by_cell) in enumerate(cell_views(env_id).items()):
         cells = list(by_cell)
         batch = np.stack([by_cell[c] for c in cells])
-        distances = nsr_distance(nsr_networks[i](batch)[:, 0], experts[i](batch))
+        distances = nsr_distance(nsr_networks[i](batch)[:, 0], experts[i](batch).max(axis=-1))
         for cell, d in zip(cells, distances):
             count = -1 if visits is None else int(visits[i][cell])
             rows.append(Row(robot, cell[0], cell[1], count, float(d), int(doorway[cell])))
@@ -428,7 +428,8 @@ def prey_distance_profile(nsr_steps: int, n_step: int, delta: float, target: str
     """
     import torch as th
 
-    from sb3_nsr.transfer.nsr import NSRCollector, NSRModel, nsr_distance
+    from sb3_nsr.transfer.nsr import NSRCollector, NSRModel
+    from wrappers.nsr_router import nsr_distance
 
     vec_env = make_router_vec_env("PredatorPrey-v0", seed)
     router = _router(vec_env)
@@ -448,7 +449,7 @@ def prey_distance_profile(nsr_steps: int, n_step: int, delta: float, target: str
     distances, prey_distances = [], []
     for i, network in enumerate(model.numpy_networks()):
         agent_views = views[:, i]
-        distances.append(nsr_distance(network(agent_views)[:, 0], router.experts[i](agent_views)))
+        distances.append(nsr_distance(network(agent_views)[:, 0], router.experts[i](agent_views).max(axis=-1)))
         prey_distances.append(np.linalg.norm(agent_views[:, 8:10], axis=1))  # the view's prey_rel_pos
     d, prey = np.concatenate(distances), np.concatenate(prey_distances)
     rows = []

@@ -54,10 +54,10 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
 
     th.set_num_threads(1)
     import_task_modules(*task_modules)
-    solved_return = team_task(env_id).solved_return
+    solved_threshold = team_task(env_id).solved_threshold
     shipped = shipped_run(algo, env_id, seed, overrides)
     model = shipped.model
-    stop = StopTrainingOnRewardThreshold(reward_threshold=solved_return - 0.1)
+    stop = StopTrainingOnRewardThreshold(reward_threshold=solved_threshold)
     seen = evaluated(algo, team_alone)
     evaluation_class = TeamAloneEvalCallback if seen == "team alone" else RoutedEvalCallback
     evaluation = evaluation_class(shipped.make_eval_env(seed), callback_on_new_best=stop,
@@ -66,7 +66,7 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
     model.learn(shipped.n_timesteps, callback=evaluation)
     routed = getattr(model, "routed_fraction", float("nan"))
     return {
-        "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= solved_return - 0.1,
+        "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= solved_threshold,
         "steps": model.num_timesteps, "budget": shipped.n_timesteps, "routed_fraction": round(routed, 3),
         "seconds": round(time.perf_counter() - start, 1), "nsr_phase_steps": getattr(model, "nsr_phase_steps", ""),
         "evaluated": seen,

@@ -4,7 +4,8 @@ The N-step-return (NSR) model of a multi-agent task (the paper's Section 3.2, Al
 Each agent ``i`` gets a network ``R(s_i; psi_i)`` on its local view, fitted in the team task, while the experts
 act, to the N-step return of the agent's own reward. Where the team task behaves like the agent's source task,
 ``R`` matches the expert's own value ``q_i(s_i, pi_i(s_i))``; where the other agents change what happens, they
-differ. ``D(s_i) = |R(s_i) - q_i(s_i, pi_i(s_i))|`` measures that difference (:func:`nsr_distance`).
+differ. ``D(s_i) = |R(s_i) - q_i(s_i, pi_i(s_i))|`` measures that difference
+(:func:`wrappers.nsr_router.nsr_distance`, beside the router that acts on it).
 
 Two targets (``target=``), a measured decision (``BENCHMARKS.md``):
 
@@ -257,7 +258,3 @@ class NSRModel(nn.Module):
             count += int(known.sum())
         return squared / count if count else float("nan")
 
-
-def nsr_distance(nsr_values: np.ndarray, expert_q_values: np.ndarray) -> np.ndarray:
-    """``D(s_i) = |R(s_i) - q_i(s_i, pi_i(s_i))|``, with ``pi_i`` the expert's greedy action (last axis: actions)."""
-    return np.abs(np.asarray(nsr_values) - np.asarray(expert_q_values).max(axis=-1))

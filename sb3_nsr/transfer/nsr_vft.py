@@ -26,6 +26,7 @@ from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
 from wrappers import info_keys as keys
 from wrappers.info_keys import EXPERTS, ROUTE, RULES, TEAM
+from wrappers.nsr_router import nsr_distance, routing_statistic
 
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
@@ -33,17 +34,6 @@ BOOTSTRAPS = ("greedy", "executed")
 AUTO = "auto"
 #: With ``nsr_patience``: every this-many-th finished episode of the NSR phase is held out of the checks' fits.
 HOLDOUT_EVERY = 5
-
-
-def routing_statistic(distances: np.ndarray, rule: str) -> np.ndarray:
-    """What the router compares with tau, from D (n, n_agents) with NaN for finished agents: each state's
-    largest D (``"joint"``) or every agent's (``"per_agent"``); NaN left out."""
-    if rule == "joint":
-        rows = ~np.isnan(distances).all(axis=1)
-        values = np.nanmax(distances[rows], axis=1)
-    else:
-        values = distances.ravel()
-    return values[~np.isnan(values)]
 
 
 def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> float:
@@ -490,7 +480,7 @@ class NSRValueTransfer(RoutedTeam):
         (its view belongs to no episode of its own)."""
         networks = self.nsr_model.numpy_networks()
         nsr_values = np.stack([net(views[:, i])[:, 0] for i, net in enumerate(networks)], axis=1)
-        return np.where(np.isnan(targets), np.nan, np.abs(nsr_values - self._nsr_collector.expert_values()))
+        return nsr_distance(nsr_values, self._nsr_collector.expert_values(), np.isnan(targets))
 
     def compute_loss(self, replay_data: Any) -> th.Tensor:
         observations = replay_data.observations

@@ -11,7 +11,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_nsr.common.value_decomposition import ValueDecomposition
-from sb3_nsr.transfer.experts import expert_router
+from sb3_nsr.transfer.expert_networks import expert_router
 from wrappers import NSRRouter
 
 
