@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 
-from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0
+from sb3_nsr.envs import gridworld_v0, pacman_player, pacman_v0, predator_prey_v0, prey_escape
 from sb3_nsr.registration import TeamTask, register_team_task
 
 #: Both robots home, no collision: +10 each.
@@ -64,12 +64,12 @@ register_team_task(
     source_envs={
         "PredatorPreySingle-v0": functools.partial(predator_prey_v0.parallel_env, num_adversaries=1, prey_policy="random")
     },
-    opponents={predator_prey_v0.PREY_ENV_ID: predator_prey_v0.PreyEscapeEnv},
+    opponents={predator_prey_v0.PREY_ENV_ID: prey_escape.PreyEscapeEnv},
 )
 register_team_task(
     "PacMan-v0",
     pacman_v0.parallel_env,
     sources={f"ghost_{i}": "PacManSingleGhost-v0" for i in range(2)},
     source_envs={"PacManSingleGhost-v0": functools.partial(pacman_v0.parallel_env, num_ghosts=1)},
-    opponents={pacman_v0.PACMAN_ENV_ID: pacman_v0.PacManPlayerEnv},
+    opponents={pacman_v0.PACMAN_ENV_ID: pacman_player.PacManPlayerEnv},
 )

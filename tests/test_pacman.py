@@ -16,7 +16,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_nsr  # noqa: F401  (registers the ids)
-from sb3_nsr.envs import pacman_v0
+from sb3_nsr.envs import pacman_player, pacman_v0
 from sb3_nsr.envs.opponents import GreedyQPolicy
 from sb3_nsr.envs.pacman_v0 import EAST, NORTH, SOUTH, STOP, WEST
 from wrappers import SingleAgentEnv
@@ -525,7 +525,7 @@ def cell(env, rc):
 
 def ghost_actions(maze_env, ghost, pacman, epsilon, seeds=range(50)):
     return {
-        pacman_v0.scripted_ghost_action(
+        pacman_player.scripted_ghost_action(
             maze_env.maze, cell(maze_env, ghost), cell(maze_env, pacman), epsilon, np.random.default_rng(s).random
         )
         for s in seeds
@@ -543,21 +543,21 @@ def test_scripted_ghost_steps_along_a_shortest_path():
     rng = np.random.default_rng(0)
     for _ in range(200):
         g, p = rng.choice(len(env.maze.cells), size=2, replace=False)
-        a = pacman_v0.scripted_ghost_action(env.maze, int(g), int(p), 0.0, rng.random)
+        a = pacman_player.scripted_ghost_action(env.maze, int(g), int(p), 0.0, rng.random)
         assert dist[nxt[g, a], p] == dist[g, p] - 1
     # epsilon = 1: uniformly random actions, Stop included.
     assert ghost_actions(env, (3, 1), (3, 5), 1.0, seeds=range(200)) == {NORTH, SOUTH, EAST, WEST, STOP}
 
 
-def player(**kwargs) -> pacman_v0.PacManPlayerEnv:
-    return pacman_v0.PacManPlayerEnv(**kwargs)
+def player(**kwargs) -> pacman_player.PacManPlayerEnv:
+    return pacman_player.PacManPlayerEnv(**kwargs)
 
 
 @pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
 def test_player_env_checkers(render_mode, check_small_image_env):
     for checker in (gym_check_env, sb3_check_env):
         env = gym.make("PacManPlayer-v0", render_mode=render_mode).unwrapped
-        assert isinstance(env, pacman_v0.PacManPlayerEnv)
+        assert isinstance(env, pacman_player.PacManPlayerEnv)
         check_small_image_env(checker, env)
 
 

@@ -19,7 +19,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_nsr  # noqa: F401  (registers the ids)
-from sb3_nsr.envs import predator_prey_v0
+from sb3_nsr.envs import predator_prey_v0, prey_escape
 from sb3_nsr.envs.opponents import GreedyQPolicy
 from wrappers import SingleAgentEnv
 
@@ -392,7 +392,7 @@ def test_shipped_prey_is_the_default_and_refuses_other_worlds():
 
 
 def test_scripted_chaser_heads_for_the_prey():
-    chase = predator_prey_v0.scripted_chaser_action
+    chase = prey_escape.scripted_chaser_action
     assert chase(np.array([0.0, 0.0]), np.array([0.5, 0.1])) == 2
     assert chase(np.array([0.0, 0.0]), np.array([-0.5, 0.4])) == 1
     assert chase(np.array([0.2, 0.3]), np.array([0.1, -0.4])) == 3
@@ -402,7 +402,7 @@ def test_scripted_chaser_heads_for_the_prey():
 
 
 def test_boundary_penalty():
-    penalty = predator_prey_v0.boundary_penalty
+    penalty = prey_escape.boundary_penalty
     assert penalty(np.array([0.89, -0.5])) == 0.0
     assert penalty(np.array([0.95, 0.0])) == pytest.approx(0.5)
     assert penalty(np.array([-0.95, 1.2])) == pytest.approx(0.5 + np.exp(0.4))
@@ -413,23 +413,23 @@ def test_prey_escape_checkers_have_no_warnings():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         env = gym.make("PredatorPreyEscape-v0")
-        assert isinstance(env.unwrapped, predator_prey_v0.PreyEscapeEnv)
+        assert isinstance(env.unwrapped, prey_escape.PreyEscapeEnv)
         assert env.observation_space.shape == (14,) and env.action_space.n == 5
         gym_check_env(env.unwrapped)
         sb3_check_env(env.unwrapped)
-        sb3_check_env(predator_prey_v0.PreyEscapeEnv(num_adversaries=1, chaser_epsilon=0.3))
+        sb3_check_env(prey_escape.PreyEscapeEnv(num_adversaries=1, chaser_epsilon=0.3))
     assert [str(w.message) for w in caught] == []
 
 
 def test_prey_escape_observation_is_the_prey_observation():
-    env = predator_prey_v0.PreyEscapeEnv()
+    env = prey_escape.PreyEscapeEnv()
     obs, _ = env.reset(seed=0, options=situation([[0.5, 0.0], [0.0, -0.3], [-0.3, 0.3]], prey_pos=(0.1, 0.2)))
     assert np.array_equal(obs, env.world_env.prey_observation())
     assert env.observation_space == env.world_env.prey_observation_space
 
 
 def test_prey_escape_capture_is_minus_ten_and_terminates():
-    env = predator_prey_v0.PreyEscapeEnv()
+    env = prey_escape.PreyEscapeEnv()
     env.reset(seed=0, options=situation([[0.1, 0.0], *FAR[1:]]))  # touching
     _, reward, terminated, truncated, info = env.step(0)
     assert reward == -10.0 and terminated and not truncated
@@ -439,7 +439,7 @@ def test_prey_escape_capture_is_minus_ten_and_terminates():
 
 
 def test_prey_escape_boundary_penalty_and_truncation():
-    env = predator_prey_v0.PreyEscapeEnv(max_cycles=3)
+    env = prey_escape.PreyEscapeEnv(max_cycles=3)
     env.reset(seed=0, options=situation(FAR, prey_pos=(0.95, 0.0)))  # the chasers are far: no capture
     # The prey stays still (its velocity is zero, nothing pushes it): -(0.95 - 0.9) * 10 each step.
     for t in range(3):
@@ -453,7 +453,7 @@ def test_prey_escape_boundary_penalty_and_truncation():
 
 
 def test_prey_escape_chasers_chase():
-    env = predator_prey_v0.PreyEscapeEnv(num_adversaries=1)
+    env = prey_escape.PreyEscapeEnv(num_adversaries=1)
     env.reset(seed=0, options=situation([[0.6, 0.0]], prey_pos=(0.0, 0.0)))
     for _ in range(5):
         env.step(0)
@@ -463,7 +463,7 @@ def test_prey_escape_chasers_chase():
 
 def test_prey_escape_same_seed_same_episode():
     def episode(seed, epsilon):
-        env = predator_prey_v0.PreyEscapeEnv(chaser_epsilon=epsilon)
+        env = prey_escape.PreyEscapeEnv(chaser_epsilon=epsilon)
         env.action_space.seed(seed)
         obs, _ = env.reset(seed=seed)
         trace = [obs]
@@ -481,7 +481,7 @@ def test_prey_escape_same_seed_same_episode():
 
 def test_prey_escape_world_is_the_team_task_world():
     """reset(seed=s) draws the world of PredatorPreyEnv.reset(seed=s), so prey policies compare on the same starts."""
-    escape = predator_prey_v0.PreyEscapeEnv()
+    escape = prey_escape.PreyEscapeEnv()
     team = predator_prey_v0.parallel_env()
     for seed in range(5):
         escape.reset(seed=seed)
@@ -490,12 +490,12 @@ def test_prey_escape_world_is_the_team_task_world():
 
 
 def test_prey_escape_random_chasers():
-    env = predator_prey_v0.PreyEscapeEnv(chaser_epsilon=1.0)
+    env = prey_escape.PreyEscapeEnv(chaser_epsilon=1.0)
     env.reset(seed=0, options=situation([[0.6, 0.0], *FAR[1:]], prey_pos=(0.0, 0.0)))
     for _ in range(10):
         env.step(0)
     assert not np.allclose(env.world_env.state()[1], 0.0)  # a straight chaser would not move vertically
     with pytest.raises(ValueError, match="chaser_epsilon"):
-        predator_prey_v0.PreyEscapeEnv(chaser_epsilon=1.5)
+        prey_escape.PreyEscapeEnv(chaser_epsilon=1.5)
     with pytest.raises(ValueError, match="action"):
         env.step(5)

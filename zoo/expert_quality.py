@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_nsr  # noqa: F401  (declares the shipped tasks)
-from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0
+from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0, prey_escape
 from sb3_nsr.envs.grid_layout import MOVES
 from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
 from sb3_nsr.envs.opponents import use_expert_dir
@@ -100,7 +100,7 @@ def scripted_policy(env_id: str) -> Policy | None:
         return _shortest_path_policy
     if env_id == "PredatorPreySingle-v0":
         # Local view [self_vel, self_pos, obstacle_rel (4), prey_rel, prey_vel]: chase the prey.
-        return lambda obs: predator_prey_v0.scripted_chaser_action(np.zeros(2), obs[8:10])
+        return lambda obs: prey_escape.scripted_chaser_action(np.zeros(2), obs[8:10])
     if env_id == "PredatorPreyEscape-v0":
         # Prey view [self_vel, self_pos, obstacle_rel (4), 3 nearest adversaries' rel pos]: flee them.
         return lambda obs: predator_prey_v0.scripted_prey_action(obs[2:4], obs[2:4] + obs[8:14].reshape(3, 2))

@@ -5,7 +5,7 @@ command: python -m zoo.train --algo dqn --env PacManPlayer-v0 --seed 0 --eval-fr
 regenerate: python -m zoo.train_experts --tasks PacManPlayer-v0
 n_timesteps: 200000
 seed: 0
-trained_against: 2 scripted ghosts (pacman_v0.PacManPlayerEnv's chasing ghosts)
+trained_against: 2 scripted ghosts (pacman_player.PacManPlayerEnv's chasing ghosts)
 hyperparameters:
   batch_size: 64
   buffer_size: 100000

@@ -5,7 +5,7 @@ command: python -m zoo.train --algo dqn --env PredatorPreyEscape-v0 --seed 0 --e
 regenerate: python -m zoo.train_experts --tasks PredatorPreyEscape-v0
 n_timesteps: 400000
 seed: 0
-trained_against: 3 scripted chasers (predator_prey_v0.scripted_chaser_action)
+trained_against: 3 scripted chasers (prey_escape.scripted_chaser_action)
 hyperparameters:
   batch_size: 64
   exploration_final_eps: 0.05
