@@ -497,6 +497,7 @@ BAD_RANGES = [
     ("nsr_vdn", "expert_margin:0", "expert_margin must be positive"),
     ("nsr_vdn", ["nsr_tau:auto", "nsr_routed_fraction:-0.5"], "nsr_routed_fraction must be at least 0"),
     ("nsr_qmix", "nsr_team_fraction:1.0", "nsr_team_fraction must be in [0, 1)"),
+    ("nsr_qmix", "nsr_distil_steps:-1", "nsr_distil_steps must be a whole number, at least 0"),
     ("dvft_qmix", "pretrain_steps:-1", "pretrain_steps must be at least 0"),
     ("dvft_qmix", "pretrain_epsilon:1.5", "pretrain_epsilon must be in [0, 1]"),
     ("dvft_vdn", "alpha:2", "alpha must be in [0, 1]"),

@@ -830,7 +830,7 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
 
 def main(argv: list[str] | None = None) -> int:
     from zoo.hyperparams import UsageError
-    from zoo.train import StoreDict
+    from zoo.cli import StoreDict
     from zoo.user_tasks import add_task_arguments, import_task_modules
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

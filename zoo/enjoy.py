@@ -17,7 +17,7 @@ import numpy as np
 from sb3_nsr.envs.opponents import use_expert_dir
 from wrappers.info_keys import TEAM
 from zoo.hyperparams import UsageError
-from zoo.train import Parser, StoreDict
+from zoo.cli import Parser, StoreDict
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
 

@@ -28,7 +28,7 @@ from zoo.benchmark import N_EVALUATIONS, SUITES, Experiment, plan
 from zoo.callbacks import ExpertAgreementCallback, TeamAloneEvalCallback
 from zoo.registry import ALGOS
 from zoo.runs import shipped_run
-from zoo.train import StoreDict
+from zoo.cli import StoreDict
 
 COLUMNS = ("timesteps", "own_actions", "expert_agreement", "team_alone_return")
 

@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_nsr import team_task
     from sb3_nsr.envs.opponents import use_expert_dir
     from zoo.hyperparams import UsageError
-    from zoo.train import StoreDict
+    from zoo.cli import StoreDict
     from zoo.user_tasks import add_task_arguments, import_task_modules
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
