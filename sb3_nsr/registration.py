@@ -4,7 +4,7 @@ One place to declare a team task: :func:`register_team_task`.
 A team task is a cooperative PettingZoo ``ParallelEnv`` whose agents learn together, each starting from the
 expert of its own single-agent source task (the paper's ``M_i``). Declaring one registers its Gymnasium ids and
 tells every part of the library what it needs: :func:`sb3_nsr.load_experts` and the router which expert each
-agent reads, ``zoo.train_experts`` which policies to train and in what order, ``zoo.steps_to_solve`` and
+agent reads, ``zoo.train_experts`` which policies to train and in what order, ``measure.steps_to_solve`` and
 ``zoo.demo`` what a solved episode scores, and the NSR learners which reset options their NSR phase uses.
 The shipped tasks are declared with this call too (:mod:`sb3_nsr.shipped_tasks`); a module of your own that
 calls it reaches every zoo command through ``--gym-packages``::
@@ -112,7 +112,7 @@ def register_team_task(
         A source id not given here must already be registered
     :param opponents: ids of the policies the dynamics use, with the factory of the Gymnasium env each is trained
         on (registered here); tasks read them with :func:`sb3_nsr.envs.opponents.shipped_policy`
-    :param solved_return: the team return of a solved episode (``zoo.steps_to_solve`` stops there)
+    :param solved_return: the team return of a solved episode (``measure.steps_to_solve`` stops there)
     :param nsr_reset_options: the ``reset`` options of the NSR phase (for example ``{"random_starts": True}``, so
         that its episodes cover states the experts alone would not reach); an NSR learner's own
         ``nsr_reset_options`` wins

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("sb3_nsr", "wrappers", "zoo")
+PACKAGES = ("sb3_nsr", "wrappers", "zoo", "measure")
 
 
 def module_name(path: Path) -> str:
@@ -58,6 +58,12 @@ def test_wrappers_import_nothing_of_the_library(path):
 @pytest.mark.parametrize("package", ["sb3_nsr", "wrappers"])
 def test_the_library_never_reaches_into_the_zoo(package):
     reaching = {str(p.relative_to(ROOT)) for p in (ROOT / package).rglob("*.py") if any(within(n, "zoo") for n in imported_modules(p))}
+    assert not reaching
+
+
+@pytest.mark.parametrize("package", ["sb3_nsr", "wrappers", "zoo"])
+def test_no_command_or_library_module_imports_a_measuring_tool(package):
+    reaching = {str(p.relative_to(ROOT)) for p in (ROOT / package).rglob("*.py") if any(within(n, "measure") for n in imported_modules(p))}
     assert not reaching
 
 

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zoo.plot import align, load_curves
+from zoo.curves import align
+from zoo.plot import load_curves
 
 ENV = "GridWorldMap1-v0"
 ROOT = Path(__file__).resolve().parents[1]

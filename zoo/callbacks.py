@@ -12,7 +12,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from wrappers.info_keys import EXPERT_Q_EXECUTED, EXPERT_VALUES, ROUTED, TEAM
+from wrappers.info_keys import TEAM
 
 
 #: The folder of a run's team-alone evaluations, beside the routed ones (``team_alone/evaluations.npz``).
@@ -114,31 +114,6 @@ class RoutingLogCallback(BaseCallback):
             self.log_path.parent.mkdir(parents=True, exist_ok=True)
             np.savez(self.log_path, timesteps=timesteps, routed_fraction=fractions, nsr_tau=taus)
         return True
-
-
-class ExpertAgreementCallback(BaseCallback):
-    """
-    How much of a team's own behaviour is its experts': of the agents' actions in training that the team chose
-    itself (not routed, the agent's own episode not over; after the NSR phase of an NSR learner, whose experts
-    act then), the count and how many were their expert's greedy action. Reads the infos of an env under
-    :class:`wrappers.NSRRouter`, which reports what the experts would have done in every mode; a plain learner's
-    router passes every action through. :meth:`take` returns the counts since its last call.
-    """
-
-    def _on_training_start(self) -> None:
-        self.own, self.agreeing = 0, 0
-
-    def _on_step(self) -> bool:
-        if getattr(self.model, "nsr_fitted", True):
-            for info in self.locals["infos"]:
-                own = ~info[ROUTED] & ~np.isnan(info[EXPERT_Q_EXECUTED])
-                self.own += int(own.sum())
-                self.agreeing += int((own & (info[EXPERT_Q_EXECUTED] >= info[EXPERT_VALUES])).sum())
-        return True
-
-    def take(self) -> tuple[int, int]:
-        counts, (self.own, self.agreeing) = (self.own, self.agreeing), (0, 0)
-        return counts
 
 
 class TrialEvalCallback(RoutedEvalCallback):

@@ -10,10 +10,8 @@ Per run, the curve is the mean return over the evaluation episodes of each evalu
 ``ddof=0``), x = env steps. One axis per env, side by side; one line per algo, labelled with its
 number of seeds. A table of the final mean +- std per (env, algo) is printed, then the path written.
 
-Alignment rule: when runs were evaluated at different timesteps, every run is linearly interpolated
-onto the union of all runs' eval timesteps restricted to the range all runs cover
-(``[max of first timesteps, min of last timesteps]``). Runs evaluated at the same timesteps are thus
-used as they are, and runs that only differ in length are truncated to the shortest one.
+Runs evaluated at different timesteps are aligned by :mod:`zoo.curves`' rule: interpolated onto the
+timesteps of the range all of them cover.
 
 Bad input (missing log folder, no run for an algo/env, a corrupt ``evaluations.npz``) prints one line
 ``error: ...`` on stderr and exits with status 2.
@@ -29,10 +27,12 @@ from typing import NoReturn
 
 import numpy as np
 
+from zoo.curves import CurveError, align, draw_mean_std, read_evaluations
+
 Y_LABEL = "average team return per episode"
 
 
-class PlotError(Exception):
+class PlotError(CurveError):
     """Bad input: the CLI prints ``error: <message>`` and exits with status 2."""
 
 
@@ -74,45 +74,6 @@ def find_runs(log_folder: str | Path, algo: str, env: str) -> list[Path]:
     return [runs[n] for n in sorted(runs)]
 
 
-def read_evaluations(path: str | Path, max_timesteps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One run's curve: eval timesteps and the mean return over the episodes of each evaluation.
-
-    :param max_timesteps: drop the evaluations after this many steps.
-    :raises PlotError: when the file is unreadable or not shaped like ``EvalCallback``'s.
-    """
-    try:
-        with np.load(path) as data:
-            timesteps = np.asarray(data["timesteps"], dtype=np.int64)
-            results = np.asarray(data["results"], dtype=np.float64)
-    except Exception as exc:  # noqa: BLE001  zipfile, pickle, OSError, KeyError, ...: all mean "corrupt"
-        raise PlotError(f"corrupt {str(path)!r}: {type(exc).__name__}: {exc}".rstrip(": ")) from None
-    if timesteps.ndim != 1 or len(timesteps) == 0 or len(results) != len(timesteps) or results.size == 0:
-        raise PlotError(f"corrupt {str(path)!r}: timesteps {timesteps.shape} and results {results.shape} do not match")
-    if np.any(np.diff(timesteps) <= 0):
-        raise PlotError(f"corrupt {str(path)!r}: timesteps are not increasing")
-    returns = results.reshape(len(timesteps), -1).mean(axis=1)
-    if max_timesteps is not None:
-        keep = timesteps <= max_timesteps
-        timesteps, returns = timesteps[keep], returns[keep]
-    return timesteps, returns
-
-
-def align(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    """Put runs on common timesteps (the module's alignment rule).
-
-    :param curves: ``(timesteps, returns)`` per run.
-    :return: the common timesteps ``(n_points,)`` and the returns ``(n_runs, n_points)``; empty
-        arrays when the runs share no range.
-    """
-    start = max(t[0] if len(t) else np.inf for t, _ in curves)
-    end = min(t[-1] if len(t) else -np.inf for t, _ in curves)
-    grid = np.unique(np.concatenate([t for t, _ in curves]))
-    grid = grid[(grid >= start) & (grid <= end)]
-    if len(grid) == 0:
-        return grid, np.empty((len(curves), 0))
-    return grid, np.array([np.interp(grid, t, r) for t, r in curves]).reshape(len(curves), len(grid))
-
-
 def load_curves(log_folder: str | Path, algo: str, env: str, max_timesteps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """All seeds of ``algo`` on ``env``, aligned.
 
@@ -120,7 +81,10 @@ def load_curves(log_folder: str | Path, algo: str, env: str, max_timesteps: int 
     :raises PlotError: on a missing folder, no runs, a corrupt file, or runs sharing no timesteps.
     """
     runs = find_runs(log_folder, algo, env)
-    timesteps, returns = align([read_evaluations(run / "evaluations.npz", max_timesteps) for run in runs])
+    try:
+        timesteps, returns = align([read_evaluations(run / "evaluations.npz", max_timesteps) for run in runs])
+    except CurveError as error:
+        raise PlotError(str(error)) from None
     if len(timesteps) == 0:
         limit = "" if max_timesteps is None else f" up to {max_timesteps} steps"
         raise PlotError(f"the {len(runs)} runs of {algo} on {env} share no evaluation timesteps{limit}")
@@ -150,9 +114,7 @@ def plot(curves: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]], output: st
     fig, axes = plt.subplots(1, len(curves), figsize=(6.4 * len(curves), 4.6), squeeze=False)
     for ax, (env, by_algo) in zip(axes[0], curves.items()):
         for algo, (timesteps, returns) in by_algo.items():
-            mean, std = returns.mean(axis=0), returns.std(axis=0)
-            (line,) = ax.plot(timesteps, mean, label=seeds_label(labels.get(algo, algo), len(returns)))
-            ax.fill_between(timesteps, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
+            draw_mean_std(ax, timesteps, returns, seeds_label(labels.get(algo, algo), len(returns)))
         ax.set(title=env, xlabel="env steps", ylabel=Y_LABEL)
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))
         ax.grid(alpha=0.3)

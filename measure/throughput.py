@@ -1,12 +1,12 @@
 """Training throughput of the team learners: this checkout against an older one, in the same run.
 
-    python -m zoo.throughput [--baseline ff6a7fd] [--steps 20000] [--rounds 5]
-    python -m zoo.throughput --dqn [--steps 20000] [--rounds 3]
+    python -m measure.throughput [--baseline ff6a7fd] [--steps 20000] [--rounds 5]
+    python -m measure.throughput --dqn [--steps 20000] [--rounds 3]
 
 Markdown tables, one torch thread per process (the ones in ``BENCHMARKS.md``).
 
 Against ``--baseline`` (a commit, extracted with ``git archive`` into ``.throughput/<commit>/``, or any
-checkout with ``--baseline-dir``), each measurement a fresh process of ``zoo/throughput_probe.py``, rounds in
+checkout with ``--baseline-dir``), each measurement a fresh process of ``measure/throughput_probe.py``, rounds in
 turns (baseline first in odd rounds, this checkout first in even ones), so that both sides share the
 machine's slow spells; the tables give each side's median and the median and range of the rounds' ratios:
 
@@ -43,10 +43,10 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from sb3_nsr import QMIX, VDN
 from zoo.benchmark import PAPER_NSR_VFT
-from zoo.throughput_probe import timed
+from measure.throughput_probe import timed
 
 ROOT = Path(__file__).resolve().parent.parent
-PROBE = ROOT / "zoo" / "throughput_probe.py"
+PROBE = ROOT / "measure" / "throughput_probe.py"
 PAIRS = {"GridWorldMap1-v0": "GridWorldMap1Robot1-v0", "PredatorPrey-v0": "PredatorPreySingle-v0"}
 #: ``-params`` that give this checkout's NSR learners the entries of ff6a7fd: the paper's fixed NSR phase, no margin.
 PAPER_NSR_PARAMS = [f"{key}:{value}" for key, value in PAPER_NSR_VFT.items()]
@@ -75,7 +75,7 @@ def extracted_checkout(commit: str) -> Path:
 
 
 def probe(checkout: Path, probe_args: list[str], n_steps: int, params: list[str] | None = None) -> dict[str, float]:
-    """One measurement of this checkout's ``zoo/throughput_probe.py`` in a fresh process, with ``checkout`` first on
+    """One measurement of this checkout's ``measure/throughput_probe.py`` in a fresh process, with ``checkout`` first on
     the path; ``params`` (``k:v``) join the overrides of ``probe_args``."""
     env = {**os.environ, "PYTHONPATH": str(checkout)}
     overrides = ["-params", *params] if params else []

@@ -2,7 +2,7 @@
 
 Random joint actions, resets included, one process on one core::
 
-    python -m zoo.env_speed --steps 20000
+    python -m measure.env_speed --steps 20000
 
 prints a Markdown table (the one in ``BENCHMARKS.md``).
 """

@@ -1,9 +1,9 @@
 """How much of a team's own behaviour is its experts', over training: what holds a transfer learner's team at its
 experts' level (issue 18, Pac-Man).
 
-    python -m zoo.expert_agreement --env PacMan-v0 --learner qmix --seed 0 [--out benchmarks/expert_agreement]
+    python -m measure.expert_agreement --env PacMan-v0 --learner qmix --seed 0 [--out benchmarks/expert_agreement]
                                    [-n STEPS] [-params k:v ...]
-    python -m zoo.expert_agreement --env PacMan-v0 --learner nsr_qmix_fraction_imitation_decay --seed 0
+    python -m measure.expert_agreement --env PacMan-v0 --learner nsr_qmix_fraction_imitation_decay --seed 0
 
 ``--learner`` is an algorithm (its shipped entry) or a label of ``zoo.benchmark``'s handover suite for that task
 (its overrides, as the suite runs it), trained for the suite's budget (or ``-n``; ``-params`` on top). Its envs
@@ -11,7 +11,7 @@ run under the task's expert router (``sb3_nsr.transfer.expert_router``: for a pl
 action through and only reports what the experts would have done). Every ``budget / 20`` steps the greedy team
 plays the suite's evaluation episodes alone (router off), and a row goes to ``OUT/<env>/<learner>/seed_<k>.csv``
 as it runs: the steps, the agents' actions in training that the team chose itself since the previous row, the
-fraction of them that were their expert's greedy action (:class:`zoo.callbacks.ExpertAgreementCallback`), and
+fraction of them that were their expert's greedy action (:class:`ExpertAgreementCallback`), and
 the team alone's mean return.
 """
 
@@ -22,15 +22,43 @@ import csv
 import math
 from pathlib import Path
 
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from zoo.benchmark import N_EVALUATIONS, SUITES, Experiment, plan
-from zoo.callbacks import ExpertAgreementCallback, TeamAloneEvalCallback
+from wrappers.info_keys import EXPERT_Q_EXECUTED, EXPERT_VALUES, ROUTED
+from zoo.callbacks import TeamAloneEvalCallback
 from zoo.registry import ALGOS
-from zoo.runs import shipped_run
 from zoo.cli import StoreDict
+from zoo.runs import shipped_run
 
 COLUMNS = ("timesteps", "own_actions", "expert_agreement", "team_alone_return")
+
+
+class ExpertAgreementCallback(BaseCallback):
+    """
+    How much of a team's own behaviour is its experts': of the agents' actions in training that the team chose
+    itself (not routed, the agent's own episode not over; after the NSR phase of an NSR learner, whose experts
+    act then), the count and how many were their expert's greedy action. Reads the infos of an env under
+    :class:`wrappers.NSRRouter`, which reports what the experts would have done in every mode; a plain learner's
+    router passes every action through. :meth:`take` returns the counts since its last call.
+    """
+
+    def _on_training_start(self) -> None:
+        self.own, self.agreeing = 0, 0
+
+    def _on_step(self) -> bool:
+        if getattr(self.model, "nsr_fitted", True):
+            for info in self.locals["infos"]:
+                own = ~info[ROUTED] & ~np.isnan(info[EXPERT_Q_EXECUTED])
+                self.own += int(own.sum())
+                self.agreeing += int((own & (info[EXPERT_Q_EXECUTED] >= info[EXPERT_VALUES])).sum())
+        return True
+
+    def take(self) -> tuple[int, int]:
+        counts, (self.own, self.agreeing) = (self.own, self.agreeing), (0, 0)
+        return counts
+
 
 
 class AgreementRows(BaseCallback):

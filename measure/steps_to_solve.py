@@ -1,6 +1,6 @@
 """How many env steps each learner needs to solve a team task, transfer phases included.
 
-    python -m zoo.steps_to_solve [--env GridWorldMap1-v0] [--algos vdn qmix nsr_vdn nsr_qmix] [--seeds 0 1 2]
+    python -m measure.steps_to_solve [--env GridWorldMap1-v0] [--algos vdn qmix nsr_vdn nsr_qmix] [--seeds 0 1 2]
                                  [--workers 2] [--out benchmarks/steps_to_solve_<env>] [-params k:v ...]
                                  [--team-alone] [--expert-dir DIR] [--gym-packages mymodule] [--layout map.txt]
 

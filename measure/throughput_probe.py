@@ -1,9 +1,9 @@
 """Time one learner of whichever sb3-nsr checkout is first on ``sys.path``; prints one line of JSON.
 
-    PYTHONPATH=CHECKOUT python -P zoo/throughput_probe.py --algo qmix --env GridWorldMap1-v0 --steps 20000
+    PYTHONPATH=CHECKOUT python -P measure/throughput_probe.py --algo qmix --env GridWorldMap1-v0 --steps 20000
 
-(``-P``: the folder of this file must not come first on ``sys.path``, where ``zoo/hyperparams.py`` would hide the
-``hyperparams`` package.) ``zoo.throughput`` runs this file against the working tree and against an older commit, in turns, so that both
+(``-P``: the folder of this file stays off ``sys.path``, so that every module comes from the checkout.)
+``measure.throughput`` runs this file against the working tree and against an older commit, in turns, so that both
 are timed in the same minutes of the machine. It uses only what every checkout since the zoo's first release
 has: ``zoo.train.get_parser`` and ``zoo.exp_manager.ExperimentManager``, so each checkout builds the learner from
 its own yaml entry (``-params`` overrides it), as ``python -m zoo.train`` would.

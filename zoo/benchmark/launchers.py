@@ -1,0 +1,201 @@
+"""The runs of a suite: planned as jobs, each trained in a process of a local pool or as a Ray task, its folder
+written as it goes; a folder with ``result.json`` is finished, so a killed suite resumes where it stopped."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import platform
+import subprocess
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from zoo.benchmark.suites import N_EVALUATIONS, ROUTING, SMALL_BUDGET, Experiment
+from zoo.callbacks import TEAM_ALONE
+from zoo.runs import shipped_run
+
+@dataclass(frozen=True)
+class Job:
+    experiment: str
+    label: str
+    algo: str
+    env_id: str
+    seed: int
+    overrides: dict[str, Any]
+    n_eval_episodes: int
+    run_dir: str
+    #: ``--gym-packages`` and ``--layout``, imported first by the spawned worker
+    task_modules: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Train one seed, writing its evaluations as it goes and ``result.json`` at the end."""
+    import torch as th
+
+    from zoo.callbacks import RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
+    from zoo.user_tasks import import_task_modules
+
+    th.set_num_threads(1)
+    import_task_modules(*job.task_modules)
+    run_dir = Path(job.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    shipped = shipped_run(job.algo, job.env_id, job.seed, job.overrides)
+    eval_every = max(shipped.n_timesteps // N_EVALUATIONS // shipped.n_envs, 1)
+    evaluation = RoutedEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
+                                    eval_freq=eval_every, log_path=str(run_dir), verbose=0)  # fmt: skip
+    callbacks = [evaluation]
+    if hasattr(shipped.model, "configure_router"):  # NSR-VFT: also the team alone, on the same episodes, and its routing
+        callbacks.append(TeamAloneEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
+                                               eval_freq=eval_every, log_path=str(run_dir / TEAM_ALONE), verbose=0))  # fmt: skip
+        callbacks.append(RoutingLogCallback(run_dir / ROUTING, eval_every))
+    start = time.perf_counter()
+    shipped.model.learn(shipped.n_timesteps, callback=callbacks)
+    seconds = time.perf_counter() - start
+    model = shipped.model
+    result = {
+        "experiment": job.experiment, "label": job.label, "algo": job.algo, "env": job.env_id, "seed": job.seed,
+        "overrides": job.overrides, "steps": model.num_timesteps, "seconds": round(seconds, 1),
+        "steps_per_second": round(model.num_timesteps / seconds, 1),
+        "routed_fraction": getattr(model, "routed_fraction", None), "last_return": evaluation.last_mean_reward,
+        "nsr_phase_steps": getattr(model, "nsr_phase_steps", None),
+    }  # fmt: skip
+    if job.seed == 0 and job.env_id.startswith("GridWorld") and job.label == "nsr_qmix":
+        model.save(run_dir / "model.zip")  # the similarity and trajectory figures read it
+    (run_dir / "result.json").write_text(json.dumps(result, indent=1) + "\n")
+    return result
+
+
+def plan(
+    experiments: tuple[Experiment, ...],
+    seeds: int,
+    budget: str,
+    out: Path,
+    params: dict[str, Any] | None = None,
+    algos: list[str] | None = None,
+    task_modules: tuple[tuple[str, ...], tuple[str, ...]] = ((), ()),
+    labels: list[str] | None = None,
+) -> list[Job]:
+    """Every run of the suite, finished or not; ``params`` override every run's hyperparameters, ``algos`` keeps
+    the runs of those algorithms only, ``labels`` those of these variants."""
+    jobs = []
+    for experiment in experiments:
+        n_episodes = min(experiment.n_eval_episodes, 2) if budget == "small" else experiment.n_eval_episodes
+        for seed in range(seeds):  # seed by seed, so that a suite stopped early has every label's first seeds
+            for label, (algo, variant) in experiment.variants.items():
+                if (algos and algo not in algos) or (labels and label not in labels):
+                    continue
+                budget_overrides = SMALL_BUDGET if budget == "small" else {"n_timesteps": experiment.n_timesteps}
+                base = experiment.nsr_base if algo.startswith("nsr_") else {}
+                overrides = {**base, **(params or {}), **variant, **budget_overrides}
+                run_dir = out / "runs" / experiment.name / label / f"seed_{seed}"
+                jobs.append(Job(experiment.name, label, algo, experiment.env_id, seed, overrides, n_episodes, str(run_dir),
+                                task_modules))  # fmt: skip
+    return jobs
+
+
+def run_job_elsewhere(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """
+    :func:`run_job` in a scratch folder of the machine it runs on. Returns its result and the files of its run
+    folder, for the caller to write where :func:`run_job` would have: a cluster's nodes need not share a disk.
+    """
+    with tempfile.TemporaryDirectory(prefix="sb3-nsr-run-") as scratch:
+        result = run_job(replace(job, run_dir=scratch))
+        files = {str(path.relative_to(scratch)): path.read_bytes() for path in Path(scratch).rglob("*") if path.is_file()}
+    return result, files
+
+
+def write_run_files(run_dir: Path, files: dict[str, bytes]) -> None:
+    """``result.json`` last: a run folder counts as finished only once everything else is in it."""
+    for name in sorted(files, key=lambda name: name == "result.json"):
+        path = run_dir / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(files[name])
+
+
+def _init_worker() -> None:
+    import torch as th
+
+    th.set_num_threads(1)
+
+
+def local_launcher(jobs: list[Job], workers: int) -> Iterator[dict[str, Any]]:
+    """Each run in a process of a local pool, ``workers`` at a time; results as the runs end."""
+    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
+    with context.Pool(workers, initializer=_init_worker) as pool:
+        yield from pool.imap_unordered(run_job, jobs)
+
+
+def ray_launcher(jobs: list[Job], workers: int, address: str | None = None) -> Iterator[dict[str, Any]]:
+    """
+    Each run as one Ray task of one CPU: on a local Ray instance of ``workers`` CPUs, or on the cluster at
+    ``address`` (``auto``: the one this machine belongs to), which decides how many run at once. Ray retries a
+    task whose worker died (up to three times); the run folders are written here, as the runs end.
+    """
+    import ray
+
+    if address:
+        ray.init(address=address)
+    else:
+        ray.init(num_cpus=workers, include_dashboard=False)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=3)(run_job_elsewhere)
+        pending = {remote.remote(job): job for job in jobs}
+        while pending:
+            (ready,), _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(ready)
+            result, files = ray.get(ready)
+            write_run_files(Path(job.run_dir), files)
+            yield result
+    finally:
+        ray.shutdown()
+
+
+def code_version() -> str:
+    """The commit of the checkout whose code the runs import, marked when its code has uncommitted changes (a run
+    belongs with the code it ran); the installed version outside a checkout."""
+    root = Path(__file__).resolve().parents[2]
+    git = ["git", "-C", str(root)]
+    try:
+        commit = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        changed = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no", "--", "sb3_nsr", "wrappers", "zoo",
+                                  "hyperparams"], capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        from importlib.metadata import version
+
+        return f"sb3-nsr {version('sb3-nsr')}"
+    return f"{commit} with uncommitted changes" if changed else commit
+
+
+def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local", address: str | None = None) -> None:
+    """
+    Run the unfinished jobs, ``workers`` at a time, reporting each as it ends.
+
+    :param log: JSON file of this invocation, rewritten after every run (a killed invocation keeps its time)
+    :param launcher: ``"local"`` (a process pool) or ``"ray"`` (:func:`ray_launcher`, at ``address``)
+    """
+    from tqdm import tqdm
+
+    todo = [job for job in jobs if not (Path(job.run_dir) / "result.json").is_file()]
+    print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already finished, {len(todo)} to go", flush=True)
+    if not todo:
+        return
+    invocation = {"date": time.strftime("%Y-%m-%d %H:%M"), "workers": workers, "launcher": launcher, "finished_runs": 0,
+                  "wall_s": 0.0, "machine": f"{os.cpu_count()} CPUs, {platform.machine()}, {platform.python_version()}",
+                  "code": code_version()}  # fmt: skip
+    if address:
+        invocation["address"] = address
+    log.parent.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    results = ray_launcher(todo, workers, address) if launcher == "ray" else local_launcher(todo, workers)
+    with tqdm(total=len(todo), unit="run") as bar:
+        for result in results:
+            bar.update()
+            invocation.update(finished_runs=bar.n, wall_s=round(time.perf_counter() - start, 1))
+            log.write_text(json.dumps(invocation) + "\n")
+            bar.write(f"  {result['experiment']} {result['label']} seed {result['seed']}: last evaluation "
+                      f"{result['last_return']:.1f}, {result['steps']:,} steps in {result['seconds']:.0f} s")  # fmt: skip
