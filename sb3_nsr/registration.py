@@ -5,7 +5,8 @@ A team task is a cooperative PettingZoo ``ParallelEnv`` whose agents learn toget
 expert of its own single-agent source task (the paper's ``M_i``). Declaring one registers its Gymnasium ids and
 tells every part of the library what it needs: :func:`sb3_nsr.load_experts` and the router which expert each
 agent reads, ``zoo.train_experts`` which policies to train and in what order, ``measure.steps_to_solve`` and
-``zoo.demo`` what a solved episode scores, and the NSR learners which reset options their NSR phase uses.
+``zoo.demo`` what a solved episode scores, the NSR learners which reset options their NSR phase uses, and
+``zoo.expert_quality`` which hand-written policy to show beside a trained one.
 The shipped tasks are declared with this call too (:mod:`sb3_nsr.shipped_tasks`); a module of your own that
 calls it reaches every zoo command through ``--gym-packages``::
 
@@ -49,6 +50,7 @@ class TeamTask:
         before the experts, whose source tasks may use them too
     :param solved_return: the team return of a solved episode, if the task has one
     :param nsr_reset_options: the ``reset`` options of the NSR phase's episodes
+    :param scripted_policies: hand-written policies of source or opponent ids (observation -> action)
     """
 
     env_id: str
@@ -57,6 +59,7 @@ class TeamTask:
     opponents: tuple[str, ...] = ()
     solved_return: float | None = None
     nsr_reset_options: dict[str, Any] = field(default_factory=dict)
+    scripted_policies: dict[str, Callable[[Any], int]] = field(default_factory=dict)
 
     @property
     def solved_threshold(self) -> float | None:
@@ -96,6 +99,7 @@ def register_team_task(
     opponents: Mapping[str, Callable[..., gym.Env]] | None = None,
     solved_return: float | None = None,
     nsr_reset_options: Mapping[str, Any] | None = None,
+    scripted_policies: Mapping[str, Callable[[Any], int]] | None = None,
 ) -> TeamTask:
     """
     Declare a team task and register its Gymnasium ids.
@@ -116,6 +120,8 @@ def register_team_task(
     :param nsr_reset_options: the ``reset`` options of the NSR phase (for example ``{"random_starts": True}``, so
         that its episodes cover states the experts alone would not reach); an NSR learner's own
         ``nsr_reset_options`` wins
+    :param scripted_policies: for source or opponent ids, a hand-written policy that reads the same observation as
+        the trained one (observation -> action): the baseline ``zoo.expert_quality`` shows beside it
     :return: the declaration, as :func:`team_task` gives it back
     :raises ValueError: ``sources`` names a source id that nobody registered
     """
@@ -126,6 +132,9 @@ def register_team_task(
     unknown = sorted(set(sources.values()) - set(gym.registry))
     if unknown:
         raise ValueError(f"{env_id}: source ids {unknown} are not registered; give them in source_envs")
+    strangers = sorted(set(scripted_policies or {}) - set(sources.values()) - set(opponents or {}))
+    if strangers:
+        raise ValueError(f"{env_id}: scripted_policies names {strangers}, neither a source nor an opponent id")
     _register(env_id, functools.partial(_team_env, parallel_env))
     task = TeamTask(
         env_id,
@@ -134,6 +143,7 @@ def register_team_task(
         tuple(opponents or ()),
         None if solved_return is None else float(solved_return),
         dict(nsr_reset_options or {}),
+        dict(scripted_policies or {}),
     )
     _TEAM_TASKS[env_id] = task
     return task
@@ -177,3 +187,11 @@ def policy_ids(team_ids: list[str] | None = None) -> tuple[str, ...]:
     """
     tasks = [team_task(team_id) for team_id in team_ids] if team_ids else list(_TEAM_TASKS.values())
     return tuple(dict.fromkeys([*(o for task in tasks for o in task.opponents), *(s for task in tasks for s in task.source_ids)]))
+
+
+def scripted_policy(policy_id: str) -> Callable[[Any], int] | None:
+    """The hand-written policy a declared team task gives for this source or opponent id (None: none given)."""
+    for task in _TEAM_TASKS.values():
+        if policy_id in task.scripted_policies:
+            return task.scripted_policies[policy_id]
+    return None

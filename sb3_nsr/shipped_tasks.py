@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 
-from sb3_nsr.envs import gridworld_v0, pacman_player, pacman_v0, predator_prey_v0, prey_escape
+from sb3_nsr.envs import gridworld_v0, pacman_player, pacman_v0, predator_prey_v0, prey_escape, scripted
 from sb3_nsr.registration import TeamTask, register_team_task
 
 #: Both robots home, no collision: +10 each.
@@ -50,6 +50,7 @@ def _register_grid(name: str, map_kwargs: dict) -> TeamTask:
             for robot, source_id in sources.items()
         },
         solved_return=GRID_SOLVED_RETURN,
+        scripted_policies=dict.fromkeys(sources.values(), scripted.shortest_path_to_goal),
         # From the fixed starts the experts deadlock at the doorway and never see the far room (BENCHMARKS.md).
         nsr_reset_options={"random_starts": True},
     )
@@ -65,6 +66,7 @@ register_team_task(
         "PredatorPreySingle-v0": functools.partial(predator_prey_v0.parallel_env, num_adversaries=1, prey_policy="random")
     },
     opponents={predator_prey_v0.PREY_ENV_ID: prey_escape.PreyEscapeEnv},
+    scripted_policies={"PredatorPreySingle-v0": scripted.chase_the_prey, predator_prey_v0.PREY_ENV_ID: scripted.flee_the_adversaries},
 )
 register_team_task(
     "PacMan-v0",
@@ -72,4 +74,5 @@ register_team_task(
     sources={f"ghost_{i}": "PacManSingleGhost-v0" for i in range(2)},
     source_envs={"PacManSingleGhost-v0": functools.partial(pacman_v0.parallel_env, num_ghosts=1)},
     opponents={pacman_v0.PACMAN_ENV_ID: pacman_player.PacManPlayerEnv},
+    scripted_policies={"PacManSingleGhost-v0": scripted.chase_pacman, pacman_v0.PACMAN_ENV_ID: scripted.eat_pellets},
 )

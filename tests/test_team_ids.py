@@ -8,7 +8,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import sb3_nsr
-from sb3_nsr.registration import source_ids, team_tasks
+from sb3_nsr.envs import scripted
+from sb3_nsr.registration import scripted_policy, source_ids, team_tasks
 from wrappers import JointEnv, SingleAgentEnv
 
 TEAM_IDS = list(team_tasks())
@@ -84,6 +85,15 @@ def test_register_layout_declares_a_team_id_and_its_source_ids():
     assert gym.make("TinyTestRobot2-v0").unwrapped.parallel_env.possible_agents == ["robot_2"]
     with pytest.raises(FileNotFoundError, match="No expert for robot_1: expected a DQN trained on TinyTestRobot1-v0"):
         sb3_nsr.load_experts("TinyTest-v0")
+    # A layout's robots get the grid's hand-written baseline, as the shipped maps' do.
+    assert scripted_policy("TinyTestRobot1-v0") is scripted_policy("GridWorldMap1Robot1-v0") is scripted.shortest_path_to_goal
+
+
+def test_a_scripted_policy_is_declared_for_a_policy_id_of_the_task():
+    assert scripted_policy("PacManPlayer-v0") is scripted.eat_pellets and scripted_policy("NoSuchPolicy-v0") is None
+    with pytest.raises(ValueError, match=r"scripted_policies names \['Elsewhere-v0'\], neither a source nor an opponent id"):
+        sb3_nsr.register_team_task("Strays-v0", lambda: None, sources={"agent": "PredatorPreySingle-v0"},
+                                   scripted_policies={"Elsewhere-v0": scripted.chase_the_prey})  # fmt: skip
 
 
 def test_a_declaration_names_what_it_misses():
@@ -93,3 +103,14 @@ def test_a_declaration_names_what_it_misses():
         sb3_nsr.team_task("Broken-v0")
     with pytest.raises(ValueError):
         sb3_nsr.register_layout("NoDoorway", "#####\n#1.a#\n#####\n")
+
+
+@pytest.mark.parametrize("policy_id", ["GridWorldMap1Robot1-v0", "GridWorldMap2Robot2-v0", "PacManSingleGhost-v0"])
+def test_the_grid_baselines_take_a_shortest_path(policy_id):
+    from zoo.expert_quality import evaluate
+
+    # One seeded episode: the robot's goal and the ghost's Pac-Man are reached (the robot's path is 18 moves on map 2).
+    result = evaluate(policy_id, scripted_policy(policy_id), n_episodes=1)
+    assert result["success_rate"] == 1.0
+    if policy_id == "GridWorldMap2Robot2-v0":
+        assert result["mean_length"] == 18

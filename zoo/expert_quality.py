@@ -4,8 +4,8 @@
                                  [--gym-packages mymodule] [--layout map.txt]
 
 Prints the Markdown tables of ``BENCHMARKS.md``: every policy of the declared team tasks (their opponents and
-their agents' source tasks, :func:`sb3_nsr.register_team_task`; ``--team`` for some) beside a random one and,
-for the shipped tasks, a scripted one; and for ``PacMan-v0`` the ghost expert from each ghost's start in the
+their agents' source tasks, :func:`sb3_nsr.register_team_task`; ``--team`` for some) beside a random one and
+the hand-written one the task declares (``scripted_policies``: the shipped tasks declare one for each); and for ``PacMan-v0`` the ghost expert from each ghost's start in the
 team task. Every policy plays the same seeded episodes of its task.
 "Success" is what the task's agent wants: the episode's last ``info["is_success"]`` where the task reports
 it (the prey and Pac-Man: not caught before the step limit), else termination (reaching the goal, catching
@@ -22,11 +22,9 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_nsr  # noqa: F401  (declares the shipped tasks)
-from sb3_nsr.envs import gridworld_v0, pacman_v0, predator_prey_v0, prey_escape
-from sb3_nsr.envs.grid_layout import MOVES
 from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
 from sb3_nsr.envs.opponents import use_expert_dir
-from sb3_nsr.registration import policy_ids
+from sb3_nsr.registration import policy_ids, scripted_policy
 from zoo.hyperparams import UsageError
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
@@ -91,68 +89,6 @@ def random_policy(env_id: str, seed: int = 0) -> Policy:
     n_actions = int(gym.make(env_id).action_space.n)
     rng = np.random.default_rng(seed)
     return lambda obs: int(rng.integers(n_actions))
-
-
-def scripted_policy(env_id: str) -> Policy | None:
-    """A hand-written policy of a shipped task that reads the same observation: shortest path, chase, flee
-    (``None`` for other tasks)."""
-    if isinstance(getattr(gym.make(env_id).unwrapped, "parallel_env", None), gridworld_v0.GridWorldEnv):
-        return _shortest_path_policy
-    if env_id == "PredatorPreySingle-v0":
-        # Local view [self_vel, self_pos, obstacle_rel (4), prey_rel, prey_vel]: chase the prey.
-        return lambda obs: prey_escape.scripted_chaser_action(np.zeros(2), obs[8:10])
-    if env_id == "PredatorPreyEscape-v0":
-        # Prey view [self_vel, self_pos, obstacle_rel (4), 3 nearest adversaries' rel pos]: flee them.
-        return lambda obs: predator_prey_v0.scripted_prey_action(obs[2:4], obs[2:4] + obs[8:14].reshape(3, 2))
-    if env_id == "PacManSingleGhost-v0":
-        return _chasing_ghost_policy
-    if env_id == "PacManPlayer-v0":
-        return _pellet_pacman_policy
-    return None
-
-
-def _shortest_path_policy(obs: np.ndarray) -> int:
-    """Grid local view (walls, self, goal): a move that decreases the BFS distance to the goal."""
-    return _descend(obs[0] > 0, _where(obs[1]), _where(obs[2]))
-
-
-def _chasing_ghost_policy(obs: np.ndarray) -> int:
-    """Ghost local view (walls, pellets, Pac-Man, self): a move along a shortest path to Pac-Man."""
-    return _descend(obs[0] > 0, _where(obs[3]), _where(obs[2]))
-
-
-def _pellet_pacman_policy(obs: np.ndarray) -> int:
-    """Pac-Man's view (walls, pellets, Pac-Man, ghosts): flee a ghost two cells away, else go for the nearest pellet."""
-    walls, me = obs[0] > 0, _where(obs[2])
-    from_me = gridworld_v0.bfs_distances(walls, me)
-    ghosts = np.argwhere(obs[3] > 0)
-    if len(ghosts) and min(from_me[tuple(g)] for g in ghosts) <= 2:
-        best, best_distance = pacman_v0.STOP, -1
-        for action, (dr, dc) in enumerate(MOVES):
-            cell = (me[0] + dr, me[1] + dc)
-            if walls[cell]:
-                continue
-            distance = min(gridworld_v0.bfs_distances(walls, cell)[tuple(g)] for g in ghosts)
-            if distance > best_distance:
-                best, best_distance = action, distance
-        return best
-    pellets = np.argwhere(obs[1] > 0)
-    if not len(pellets):
-        return pacman_v0.STOP
-    nearest = min(map(tuple, pellets), key=lambda cell: from_me[cell])
-    return _descend(walls, me, nearest)
-
-
-
-def _descend(walls: np.ndarray, start: tuple[int, int], target: tuple[int, int]) -> int:
-    distance = gridworld_v0.bfs_distances(walls, target)
-    options = [(distance[start[0] + dr, start[1] + dc], a) for a, (dr, dc) in enumerate(MOVES) if not walls[start[0] + dr, start[1] + dc]]
-    return min(options)[1]
-
-
-def _where(channel: np.ndarray) -> tuple[int, int]:
-    row, col = np.argwhere(channel > 0)[0]
-    return int(row), int(col)
 
 
 def main(argv: list[str] | None = None) -> int:
