@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -120,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     from sb3_nsr import team_task
     from sb3_nsr.envs.opponents import use_expert_dir
     from zoo.hyperparams import UsageError
+    from zoo.runs import in_fresh_processes
     from zoo.cli import StoreDict
     from zoo.user_tasks import add_task_arguments, import_task_modules
 
@@ -152,12 +152,10 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(args.env, a, s, args.hyperparams, task_modules, args.team_alone) for s in args.seeds for a in args.algos
             if (args.env, a, s, evaluated(a, args.team_alone)) not in done]  # fmt: skip
     print(f"{len(jobs)} runs to go ({len(done)} already in {csv_path})", flush=True)
-    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
-    with context.Pool(args.workers, maxtasksperchild=1) as pool:
-        for row in pool.imap_unordered(_run_job, jobs):
-            append_row(csv_path, row)
-            print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
-                  f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
+    for row in in_fresh_processes(_run_job, jobs, args.workers):
+        append_row(csv_path, row)
+        print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
+              f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
 
     rows = [r for r in read_rows(csv_path) if r["env"] == args.env and r["evaluated"] == evaluated(r["algo"], args.team_alone)]
     plot(rows, args.algos, png_path)

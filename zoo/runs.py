@@ -1,10 +1,13 @@
-"""Learners built from their shipped yaml entry, without the CLI: for commands that run many of them."""
+"""Learners built from their shipped yaml entry, without the CLI, and the process pool that trains many of them:
+for commands that run many learners."""
 
 from __future__ import annotations
 
 import inspect
+import multiprocessing
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -14,6 +17,9 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from zoo.hyperparams import preprocess, shipped_arguments
 from zoo.registry import ALGOS
+
+Job = TypeVar("Job")
+Result = TypeVar("Result")
 
 #: Seed offset of evaluation envs, as in ``zoo.train``: they never replay the training episodes.
 EVAL_SEED_OFFSET = 10_000
@@ -93,3 +99,21 @@ def team_returns(env_id: str, team: str = "random", n_episodes: int = 100, actio
             total, done = total + float(reward), terminated or truncated
         returns.append(total)
     return np.array(returns)
+
+
+def _one_torch_thread() -> None:
+    import torch as th
+
+    th.set_num_threads(1)
+
+
+def in_fresh_processes(function: Callable[[Job], Result], jobs: Iterable[Job], workers: int) -> Iterator[Result]:
+    """
+    ``function`` of every job, ``workers`` at a time, each in a fresh interpreter of one torch thread (a spawned
+    process per job: no run inherits another's state); results as the jobs end, in any order.
+
+    :param function: a module-level function (it is pickled to the workers)
+    """
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(workers, initializer=_one_torch_thread, maxtasksperchild=1) as pool:
+        yield from pool.imap_unordered(function, jobs)

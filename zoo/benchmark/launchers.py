@@ -4,7 +4,6 @@ written as it goes; a folder with ``result.json`` is finished, so a killed suite
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import platform
 import subprocess
@@ -17,7 +16,7 @@ from typing import Any
 
 from zoo.benchmark.suites import N_EVALUATIONS, ROUTING, SMALL_BUDGET, Experiment
 from zoo.callbacks import TEAM_ALONE
-from zoo.runs import shipped_run
+from zoo.runs import in_fresh_processes, shipped_run
 
 @dataclass(frozen=True)
 class Job:
@@ -117,17 +116,9 @@ def write_run_files(run_dir: Path, files: dict[str, bytes]) -> None:
         path.write_bytes(files[name])
 
 
-def _init_worker() -> None:
-    import torch as th
-
-    th.set_num_threads(1)
-
-
 def local_launcher(jobs: list[Job], workers: int) -> Iterator[dict[str, Any]]:
-    """Each run in a process of a local pool, ``workers`` at a time; results as the runs end."""
-    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch thread each
-    with context.Pool(workers, initializer=_init_worker) as pool:
-        yield from pool.imap_unordered(run_job, jobs)
+    """Each run in a fresh local process, ``workers`` at a time; results as the runs end."""
+    yield from in_fresh_processes(run_job, jobs, workers)
 
 
 def ray_launcher(jobs: list[Job], workers: int, address: str | None = None) -> Iterator[dict[str, Any]]:
