@@ -323,8 +323,11 @@ def plot_experiment(
 
     # Each curve in its algorithm's family's panel: the six learners, the tau sweep's and any other variant.
     panels = {name: [lab for lab, c in curves.items() if c.results[0]["algo"] in family] for name, family in FAMILIES.items()}
+    if any(panels.values()):  # a suite of one family (the held-out tasks') draws its panel alone
+        panels = {name: labels for name, labels in panels.items() if labels}
     crowded = max(len(labels) for labels in panels.values()) > 4  # a variant suite: the legends go below the panels
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 3.8), sharey=True, squeeze=False)
+    axes = axes[0]
     for ax, (name, labels) in zip(axes, panels.items()):
         if crowded:  # more curves than the default cycle has colours
             ax.set_prop_cycle(color=plt.cm.tab20.colors)
