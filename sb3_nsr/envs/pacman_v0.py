@@ -62,17 +62,7 @@ Pac-Man's own task
 ``-10`` when caught) among scripted chasing ghosts (:func:`sb3_nsr.envs.pacman_player.scripted_ghost_action`), under the same rules,
 slowness included. The DQN trained there is the default ``pacman_policy`` of the ghosts' tasks.
 
-Maze layouts
-------------
-Text, one line per row, all rows of the same width: ``#`` wall, ``.`` floor with a pellet, ``" "`` floor without
-a pellet, ``P`` Pac-Man's start (no pellet), ``G`` a ghost start (no pellet). Ghost ``i`` starts on the ``i``-th
-``G`` in reading order (wrapping around when there are fewer ``G`` than ghosts; see ``ghost_starts``). The
-floor must be connected. Common indentation is removed (``textwrap.dedent``), so layouts may be written
-indented in code. Bad layouts (ragged rows, unknown characters, no or several ``P``, no ``G``, disconnected
-floor) raise ``ValueError``.
-Built-in mazes: ``"maze1"`` (13 x 19, 124 floor cells, no dead ends, 17 independent loops; Pac-Man starts
-bottom centre, ghost 0 at the left and ghost 1 at the right end of the middle corridor, so two ghosts come
-from both sides) and ``"maze2"`` (11 x 15, 79 floor cells, 10 loops, same arrangement).
+Maze layouts: :mod:`sb3_nsr.envs.pacman_mazes` (the text format, the built-in ``"maze1"`` and ``"maze2"``).
 
 Situations for tests (``reset(options=...)``)
 ---------------------------------------------
@@ -112,9 +102,10 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper
 
-from sb3_nsr.envs.grid_layout import cells_of, distance_matrix, floor_index, max_cycles_alias, move_table, read_grid
+from sb3_nsr.envs.grid_layout import max_cycles_alias
 from sb3_nsr.envs.grid_layout import EAST, NORTH, SOUTH, STOP, WEST  # noqa: F401  (part of this API)
 from sb3_nsr.envs.opponents import shipped_policy
+from sb3_nsr.envs.pacman_mazes import MAZES, maze_of  # noqa: F401  (MAZES: part of this API)
 from sb3_nsr.envs.rendering import HumanWindow
 
 # The shipped Pac-Man: trained on this id, see sb3_nsr.envs.pacman_player.PacManPlayerEnv.
@@ -125,84 +116,6 @@ _FAR = 1 << 14  # farther than any maze distance (int16 distances)
 CAPTURE_REWARD = 10.0
 STEP_REWARD = -1.0
 DEFAULT_MAX_CYCLES = 100
-
-# Our own layouts (not taken from any other Pac-Man project).
-MAZES: dict[str, str] = {
-    "maze1": (
-        "###################\n"
-        "#.....#.....#.....#\n"
-        "#.###.#.###.#.###.#\n"
-        "#.................#\n"
-        "#.#.###.#.#.###.#.#\n"
-        "#.#.....#.#.....#.#\n"
-        "#.#.#.###.###.#.#.#\n"
-        "#G..#.........#..G#\n"
-        "###.#.##.#.##.#.###\n"
-        "#.....#..P..#.....#\n"
-        "#.###.#.###.#.###.#\n"
-        "#.................#\n"
-        "###################"
-    ),
-    "maze2": (
-        "###############\n"
-        "#......#......#\n"
-        "#.##.#.#.#.##.#\n"
-        "#....#...#....#\n"
-        "##.#.##.##.#.##\n"
-        "#G.#.......#.G#\n"
-        "#.##.#.#.#.##.#\n"
-        "#....#.P.#....#\n"
-        "#.##.#####.##.#\n"
-        "#.............#\n"
-        "###############"
-    ),
-}
-
-_LAYOUT_CHARS = "#. PG"
-
-
-class _Maze:
-    """Everything about a layout that never changes, precomputed once (shared by all envs on that layout)."""
-
-    def __init__(self, text: str) -> None:
-        grid = read_grid(text, _LAYOUT_CHARS, name="Pac-Man layout")
-        self.text = "\n".join("".join(row) for row in grid)
-        self.height, self.width = grid.shape
-        pac_starts = cells_of(grid, "P")
-        if len(pac_starts) != 1:
-            raise ValueError(f"Invalid Pac-Man layout: it needs exactly one Pac-Man start 'P', found {len(pac_starts)}")
-        ghost_starts = cells_of(grid, "G")
-        if not ghost_starts:
-            raise ValueError("Invalid Pac-Man layout: it needs at least one ghost start 'G'")
-
-        is_floor = grid != "#"
-        self.index = index = floor_index(is_floor)
-        self.rows, self.cols = np.nonzero(is_floor)  # reading order, the order of the floor index
-        self.cells = list(zip(self.rows.tolist(), self.cols.tolist()))
-        self.next_cell = next_cell = move_table(is_floor, index)
-        self.next_list = next_cell.tolist()  # python ints: faster than numpy scalars in the step loop
-
-        # All-pairs maze distances by one BFS per floor cell (a few ms for our mazes).
-        dist = distance_matrix(next_cell)
-        if (dist < 0).any():
-            raise ValueError(
-                "Invalid Pac-Man layout: its floor must be connected (some floor cells cannot reach others)"
-            )
-        self.dist = dist
-        self.dist_list = dist.tolist()
-        # Distances from the four neighbours of every cell (cell, move, target): the scripted Pac-Man's
-        # nearest-pellet search becomes one masked min per step.
-        self.neighbour_dist = dist[next_cell[:, :4]]
-
-        self.pacman_start = int(index[pac_starts[0]])
-        self.ghost_start_cells = [int(index[p]) for p in ghost_starts]
-        self.pellets = grid[is_floor] == "."
-        self.walls = (~is_floor).astype(np.uint8) * 255
-
-
-@functools.lru_cache(maxsize=16)
-def _maze(text: str) -> _Maze:
-    return _Maze(text)
 
 
 def parallel_env(**kwargs: Any) -> PacManEnv:
@@ -288,7 +201,7 @@ class PacManEnv(ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
 
-        self.maze = _maze(layout)
+        self.maze = maze_of(layout)
         self.num_ghosts = int(num_ghosts)
         self.max_cycles = int(max_cycles)
         self.pacman_policy = pacman_policy
@@ -564,14 +477,6 @@ class PacManEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     # ------------------------------------------------------------------ rendering
-    _COLOURS = {
-        "floor": (0, 0, 0),
-        "wall": (33, 33, 222),
-        "pellet": (255, 184, 151),
-        "pacman": (255, 255, 0),
-        "ghosts": ((255, 0, 0), (255, 184, 255), (0, 255, 255), (255, 184, 82)),
-    }
-
     def render(self) -> np.ndarray | str | None:
         """``"rgb_array"``: an (H*8, W*8, 3) uint8 image; ``"ansi"``: the maze as text (``P`` Pac-Man, digits
         ghosts (the lowest index where several share a cell), ``X`` a ghost on Pac-Man); ``"human"``: the image
@@ -579,40 +484,13 @@ class PacManEnv(ParallelEnv):
         if self.render_mode is None:
             gymnasium.logger.warn("You are calling render() without specifying a render_mode.")
             return None
-        m = self.maze
         if self.render_mode == "ansi":
-            grid = [list(line) for line in m.text.split("\n")]
-            for r, line in enumerate(grid):
-                for c, ch in enumerate(line):
-                    if ch != "#":
-                        line[c] = "." if self._pellets[m.index[r, c]] else " "
-            for i in range(len(self._ghosts) - 1, -1, -1):
-                g = self._ghosts[i]
-                grid[self._rows[g]][self._cols[g]] = str(i % 10)
-            p = self._pac
-            grid[self._rows[p]][self._cols[p]] = "X" if p in self._ghosts else "P"
-            return "\n".join("".join(line) for line in grid) + "\n"
-        cs = self.CELL_PIXELS
-        h, w = self._shape
-        img = np.zeros((h, w, 3), dtype=np.uint8)
-        img[m.walls > 0] = self._COLOURS["wall"]
-        big = np.repeat(np.repeat(img, cs, axis=0), cs, axis=1)
-        lo, hi = cs // 2 - 1, cs // 2 + 1
-        for i in np.flatnonzero(self._pellets):
-            r, c = self._rows[i] * cs, self._cols[i] * cs
-            big[r + lo : r + hi, c + lo : c + hi] = self._COLOURS["pellet"]
-        ghost_colours = self._COLOURS["ghosts"]
-        for i in range(len(self._ghosts) - 1, -1, -1):
-            g = self._ghosts[i]
-            r, c = self._rows[g] * cs, self._cols[g] * cs
-            big[r + 1 : r + cs - 1, c + 1 : c + cs - 1] = ghost_colours[i % len(ghost_colours)]
-        p = self._pac
-        r, c = self._rows[p] * cs, self._cols[p] * cs
-        big[r + 2 : r + cs - 2, c + 2 : c + cs - 2] = self._COLOURS["pacman"]
+            return self.maze.ansi(self._pellets, self._ghosts, self._pac)
+        image = self.maze.image(self._pellets, self._ghosts, self._pac, self.CELL_PIXELS)
         if self.render_mode == "human":
-            self._window.show(big)
+            self._window.show(image)
             return None
-        return big
+        return image
 
     def close(self) -> None:
         self._window.close()
