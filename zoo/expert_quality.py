@@ -26,6 +26,7 @@ from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
 from sb3_nsr.envs.opponents import use_expert_dir
 from sb3_nsr.registration import policy_ids, scripted_policy
 from zoo.hyperparams import UsageError
+from zoo.runs import play_episode
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
 Policy = Callable[[np.ndarray], int]
@@ -39,18 +40,10 @@ def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_
         own task, ``mean_pellets``
     """
     env = gym.make(env_id, **env_kwargs)
-    returns, lengths, successes, pellets = [], [], [], []
-    for episode in range(n_episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        total, eaten, length, terminated, truncated = 0.0, 0.0, 0, False, False
-        while not (terminated or truncated):
-            obs, reward, terminated, truncated, info = env.step(policy(obs))
-            total, length = total + float(reward), length + 1
-            eaten += max(float(reward), 0.0)
-        returns.append(total)
-        lengths.append(length)
-        successes.append(bool(info.get("is_success", terminated)))
-        pellets.append(eaten)
+    episodes = [play_episode(env, policy, seed + episode) for episode in range(n_episodes)]
+    returns, lengths = [sum(e.rewards) for e in episodes], [len(e.rewards) for e in episodes]
+    successes = [bool(e.last_info.get("is_success", e.terminated)) for e in episodes]
+    pellets = [sum(max(r, 0.0) for r in e.rewards) for e in episodes]
     env.close()
     result: dict[str, float] = {
         "episodes": n_episodes,

@@ -90,15 +90,27 @@ def team_returns(env_id: str, team: str = "random", n_episodes: int = 100, actio
         env = expert_router(env)
         env.set_mode(EXPERTS, expert_probability=1.0)
     env.action_space.seed(action_seed)
-    returns = []
-    for seed in range(n_episodes):
-        env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-            total, done = total + float(reward), terminated or truncated
-        returns.append(total)
-    return np.array(returns)
+    return np.array([sum(play_episode(env, lambda _: env.action_space.sample(), seed).rewards) for seed in range(n_episodes)])
+
+
+@dataclass
+class Episode:
+    """One episode as :func:`play_episode` played it: the reward of every step, the last step's info, and whether
+    it terminated (else it was truncated)."""
+
+    rewards: list[float]
+    last_info: dict[str, Any]
+    terminated: bool
+
+
+def play_episode(env: gym.Env, act: Callable[[Any], Any], seed: int | None = None) -> Episode:
+    """Reset ``env`` with ``seed`` and step it with ``act(observation)`` until the episode ends."""
+    obs, info = env.reset(seed=seed)
+    rewards, terminated, truncated = [], False, False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(act(obs))
+        rewards.append(float(reward))
+    return Episode(rewards, info, terminated)
 
 
 def _one_torch_thread() -> None:
