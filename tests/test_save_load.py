@@ -246,11 +246,11 @@ def test_routing_statistics_survive_save_load(tmp_path: Path, model_class: type[
 def test_nsr_episodes_collected_before_a_save_are_fitted_after_load(tmp_path: Path, model_class: type[ValueDecomposition]) -> None:
     model = model_class("MlpPolicy", make_env(model_class), **small_kwargs(model_class))
     model.learn(60)
-    assert not model.nsr_fitted and model._nsr_collector.n_episodes > 0
+    assert not model.nsr_fitted and model.nsr_phase.collector.n_episodes > 0
     model.save(tmp_path / "model.zip")
     loaded = model_class.load(tmp_path / "model.zip", env=make_env(model_class))
     assert loaded.nsr_fitted is False
-    assert loaded._nsr_collector.n_episodes == model._nsr_collector.n_episodes
+    assert loaded.nsr_phase.collector.n_episodes == model.nsr_phase.collector.n_episodes
     loaded.learn(TOTAL_STEPS - 60, reset_num_timesteps=False)
     assert loaded.nsr_fitted and loaded._current_phase == "learn"
 
@@ -277,3 +277,22 @@ def test_a_routed_buffer_saved_before_the_routed_flags_loads(tmp_path: Path) -> 
     other.load_replay_buffer(tmp_path / "buffer.pkl")
     assert not other.replay_buffer.routed.any() and other.replay_buffer.routed.shape == other.replay_buffer.next_routed.shape
     assert other.replay_buffer.sample(8).routed.sum() == 0
+
+
+def test_a_model_saved_mid_phase_before_the_nsr_phase_was_one_object_goes_on(tmp_path: Path) -> None:
+    # NSR-VDN on GridWorldMap1-v0, 300 steps into an NSR phase with checks every 100 steps (nsr_patience 50),
+    # saved by the code before NSRPhase: its collector and checks were attributes of the learner.
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_nsr.transfer import expert_router
+
+    env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=0, wrapper_class=expert_router)
+    loaded = NSRVDN.load(Path(__file__).parent / "data" / "nsr_vdn_map1_saved_mid_phase_before_nsr_phase.zip", env=env)
+    assert (loaded.nsr_phase.n_episodes, loaded.nsr_check_steps, loaded.nsr_phase_end) == (18, [100, 200, 300], None)
+    assert len(loaded.nsr_holdout_losses) == 3 and not loaded.nsr_fitted
+    assert not {"_nsr_collector", "nsr_check_steps", "nsr_holdout_losses", "nsr_phase_end"} & set(vars(loaded))
+    loaded.learn(200, reset_num_timesteps=False)
+    assert loaded.nsr_check_steps == [100, 200, 300, 400, 500] and loaded.nsr_phase.n_episodes > 18
+    loaded.save(tmp_path / "model.zip")
+    again = NSRVDN.load(tmp_path / "model.zip", env=env)
+    assert again.nsr_check_steps == loaded.nsr_check_steps and again.nsr_phase.n_episodes == loaded.nsr_phase.n_episodes

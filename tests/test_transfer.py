@@ -304,7 +304,7 @@ def test_nsr_phase_feeds_the_collector_and_stores_nothing():
     assert (router.mode, router.expert_probability, router.report_start_views) == ("experts", 0.7, True)
     assert model.replay_buffer.size() == 0  # the team does not store the NSR phase
     n_done = sum(int(dones[0]) for dones, _ in steps)
-    assert n_done >= 2 and model._nsr_collector.n_episodes == n_done
+    assert n_done >= 2 and model.nsr_phase.collector.n_episodes == n_done
     # The start views chain: each step starts where the previous one ended (within an episode).
     for (dones, infos), (_, next_infos) in zip(steps, steps[1:]):
         if not dones[0]:
@@ -312,7 +312,7 @@ def test_nsr_phase_feeds_the_collector_and_stores_nothing():
     reference = NSRCollector(0.9, 3, "literal")
     for dones, infos in steps:
         reference.add(dones, infos)
-    views, targets = model._nsr_collector.samples()
+    views, targets = model.nsr_phase.collector.samples()
     expected_views, expected_targets = reference.samples()
     np.testing.assert_array_equal(views, expected_views)  # (copies taken at each step: no aliasing)
     np.testing.assert_allclose(targets, expected_targets)
@@ -850,13 +850,13 @@ class SpyFits(BaseCallback):
         self.fits: list[tuple[int, int, int]] = []
 
     def _on_training_start(self) -> None:
-        from sb3_nsr.transfer.nsr_vft import HOLDOUT_EVERY
+        from sb3_nsr.transfer.nsr_phase import HOLDOUT_EVERY
 
         nsr_model, fits = self.model.nsr_model, self.fits
         fit = nsr_model.fit
 
         def spied(views, targets, **kwargs):
-            collector = self.model._nsr_collector
+            collector = self.model.nsr_phase.collector
             held_out = range(HOLDOUT_EVERY - 1, collector.n_episodes, HOLDOUT_EVERY)
             fits.append((len(views), len(collector.samples()[0]), len(collector.samples(held_out)[0]) if held_out else 0))
             return fit(views, targets, **kwargs)

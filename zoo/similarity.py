@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_nsr.transfer.nsr_phase import NSRPhase
 from zoo.similarity_figures import plot_similarity, plot_trajectory
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
@@ -118,40 +119,55 @@ def positions_of(local_obs: np.ndarray) -> list[tuple[int, int]]:
 def fit_nsr_model(env_id: str, nsr_steps: int, n_step: int = 1, delta: float = 0.8, target: str = "bootstrapped",
                   gamma: float = 0.9, seed: int = 0, random_starts: bool = True) -> tuple[Any, np.ndarray]:  # fmt: skip
     """
-    The NSR phase of ``NSRVDN`` / ``NSRQMIX``, driven directly: experts mode with ``delta``, then the fit.
-    With ``random_starts`` the episodes start anywhere, as with the grid worlds' ``nsr_reset_options``.
+    The NSR phase of ``NSRVDN`` / ``NSRQMIX`` (:class:`sb3_nsr.transfer.nsr_phase.NSRPhase`), driven directly:
+    experts mode with ``delta``, then the fit. With ``random_starts`` the episodes start anywhere, as with the
+    grid worlds' ``nsr_reset_options``.
 
     :return: the fitted :class:`sb3_nsr.transfer.nsr.NSRModel` and the visits ``(n_agents, H, W)`` of the
         robots' start views
     """
+    vec_env = make_router_vec_env(env_id, seed)
+    grid = grid_of(vec_env)
+    visits = np.zeros((_router(vec_env).n_agents, *grid.layout.shape), dtype=np.int64)
+
+    def count_visits(infos: list[dict[str, Any]]) -> None:
+        for i, view in enumerate(infos[0]["start_local_obs"]):
+            visits[i] += view[1] > 0  # a robot already on its goal shows an empty view
+
+    model, _ = run_nsr_phase(vec_env, nsr_steps, n_step, delta, target, gamma, seed, {"random_starts": random_starts}, count_visits)
+    return model, visits
+
+
+def run_nsr_phase(vec_env, nsr_steps: int, n_step: int, delta: float, target: str, gamma: float, seed: int,
+                  reset_options: dict[str, Any] | None = None, on_step: Any = None) -> tuple[Any, NSRPhase]:  # fmt: skip
+    """
+    ``nsr_steps`` steps of a one-env router VecEnv in experts mode (``delta``), gathered by an :class:`NSRPhase`,
+    then the NSR model fitted on them; ``on_step(infos)`` sees every step. Closes ``vec_env``.
+
+    :return: the fitted model and the phase (its episodes still there)
+    """
     import torch as th
 
-    from sb3_nsr.transfer.nsr import NSRCollector, NSRModel
+    from sb3_nsr.transfer.nsr import NSRModel
 
-    vec_env = make_router_vec_env(env_id, seed)
     router = _router(vec_env)
     router.set_mode("experts", delta)
-    router.configure(report_start_views=True, reset_options={"random_starts": random_starts})
-    n_agents = router.n_agents
-    grid = grid_of(vec_env)
-    visits = np.zeros((n_agents, *grid.layout.shape), dtype=np.int64)
-    collector = NSRCollector(gamma, n_step, target)
+    router.configure(report_start_views=True, **({} if reset_options is None else {"reset_options": reset_options}))
+    phase = NSRPhase(gamma, n_step, target)
     vec_env.reset()
-    dummy_action = np.zeros((1, n_agents), dtype=np.int64)  # ignored: every agent's action comes from the router
+    dummy_action = np.zeros((1, router.n_agents), dtype=np.int64)  # ignored: every agent's action comes from the router
     for _ in range(nsr_steps):
         _, _, dones, infos = vec_env.step(dummy_action)
-        views = infos[0]["start_local_obs"]
-        for i, view in enumerate(views):
-            visits[i] += view[1] > 0  # a robot already on its goal shows an empty view
-        collector.add(dones, infos)
+        if on_step is not None:
+            on_step(infos)
+        phase.add(dones, infos)
     vec_env.close()
-    if not collector.n_episodes:
+    if not phase.n_episodes:
         raise ValueError(f"the NSR phase ended without a finished episode: raise --nsr-steps ({nsr_steps})")
-    local_obs, targets = collector.samples()
     th.manual_seed(seed)
-    model = NSRModel(_one_view_space(router), n_agents)
-    model.fit(local_obs, targets, seed=seed)
-    return model, visits
+    model = NSRModel(_one_view_space(router), router.n_agents)
+    phase.fit(model, seed=seed)
+    return model, phase
 
 
 def _one_view_space(router):
@@ -352,26 +368,12 @@ def prey_distance_profile(nsr_steps: int, n_step: int, delta: float, target: str
     Fit the NSR model on ``PredatorPrey-v0`` under the experts, then the mean ``D`` of the visited adversary
     views by the adversary's distance to the prey (its local view holds the prey's relative position).
     """
-    import torch as th
-
-    from sb3_nsr.transfer.nsr import NSRCollector, NSRModel
     from wrappers.nsr_router import nsr_distance
 
     vec_env = make_router_vec_env("PredatorPrey-v0", seed)
     router = _router(vec_env)
-    router.set_mode("experts", delta)
-    router.configure(report_start_views=True)
-    collector = NSRCollector(gamma, n_step, target)
-    vec_env.reset()
-    action = np.zeros((1, router.n_agents), dtype=np.int64)  # ignored: the router picks every action
-    for _ in range(nsr_steps):
-        _, _, dones, infos = vec_env.step(action)
-        collector.add(dones, infos)
-    vec_env.close()
-    views, targets = collector.samples()
-    th.manual_seed(seed)
-    model = NSRModel(_one_view_space(router), router.n_agents)
-    model.fit(views, targets, seed=seed)
+    model, phase = run_nsr_phase(vec_env, nsr_steps, n_step, delta, target, gamma, seed)
+    views, _ = phase.collector.samples()
     distances, prey_distances = [], []
     for i, network in enumerate(model.numpy_networks()):
         agent_views = views[:, i]

@@ -20,20 +20,19 @@ from sb3_nsr.qmix.policies import QMIXPolicy
 from sb3_nsr.registration import team_tasks
 from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
 from sb3_nsr.transfer.handover import CRITIC, DISTIL_TARGETS, HANDOVERS, ExpertValueDistillation, TeamCritic, large_margin_loss, q_filter
-from sb3_nsr.transfer.nsr import TARGETS, NSRCollector, NSRModel, two_class_threshold
+from sb3_nsr.transfer.nsr import TARGETS, NSRModel, two_class_threshold
+from sb3_nsr.transfer.nsr_phase import NSRPhase
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
 from wrappers import info_keys as keys
 from wrappers.info_keys import EXPERTS, ROUTE, RULES, TEAM
-from wrappers.nsr_router import nsr_distance, routing_statistic
+from wrappers.nsr_router import routing_statistic
 
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
 #: ``nsr_tau`` chosen from the NSR phase's distances.
 AUTO = "auto"
-#: With ``nsr_patience``: every this-many-th finished episode of the NSR phase is held out of the checks' fits.
-HOLDOUT_EVERY = 5
 
 
 def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> float:
@@ -119,10 +118,10 @@ class NSRValueTransfer(RoutedTeam):
     :param nsr_patience: the NSR phase ends once it has learned enough (an extension, measured on the grid
         worlds in ``BENCHMARKS.md``; ``None`` for the paper's fixed phase of ``nsr_steps``): every
         ``nsr_check_freq`` env steps the NSR networks are fitted further (``nsr_kwargs``' fit, on from the last
-        check) on the phase's finished episodes but every ``HOLDOUT_EVERY``-th, and scored on those held out
+        check) on the phase's finished episodes but every fifth, and scored on those held out
         (``nsr/holdout_loss``); once that loss has not gone below its best for ``nsr_patience`` checks in a row,
         the phase ends (``nsr_phase_end``, logged as ``nsr/phase_steps``) and the networks get their final fit
-        on every episode
+        on every episode (:class:`sb3_nsr.transfer.nsr_phase.NSRPhase`)
     :param nsr_check_freq: env steps between those checks
     :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau is set so that this fraction of the NSR phase's
         states would be routed (a quantile of the routing rule's D there) instead of by the two-class split: a
@@ -250,10 +249,6 @@ class NSRValueTransfer(RoutedTeam):
         self.nsr_steps = nsr_steps
         self.nsr_patience = nsr_patience
         self.nsr_check_freq = nsr_check_freq
-        #: with nsr_patience: the env steps and the held-out loss of every check so far, and where the phase ended
-        self.nsr_check_steps: list[int] = []
-        self.nsr_holdout_losses: list[float] = []
-        self.nsr_phase_end: int | None = None
         self.nsr_target = nsr_target
         self.routing_rule = routing_rule
         self.nsr_kwargs = dict(nsr_kwargs or {})
@@ -264,7 +259,8 @@ class NSRValueTransfer(RoutedTeam):
         self.routed_agent_steps = 0
         self.learning_agent_steps = 0
         self.team_start_step: int | None = None  # the env step this run's team began to act at, the NSR phase's end
-        self._nsr_collector = NSRCollector(gamma, n_step, nsr_target)
+        #: the NSR phase's episodes, its fit's checks and its end (saved with the model)
+        self.nsr_phase = NSRPhase(gamma, n_step, nsr_target)
         super().__init__(
             policy,
             env,
@@ -300,6 +296,9 @@ class NSRValueTransfer(RoutedTeam):
         team_envs = self.__dict__.pop("nsr_team_envs", None)  # a model saved before nsr_team_fraction
         if team_envs:
             self.nsr_team_fraction = team_envs / self.n_envs
+        if "_nsr_collector" in self.__dict__:  # a model saved before the NSR phase was one object
+            saved = [self.__dict__.pop(key, None) for key in ("_nsr_collector", "nsr_check_steps", "nsr_holdout_losses", "nsr_phase_end")]
+            self.nsr_phase = NSRPhase.restored(saved[0], saved[1] or [], saved[2] or [], saved[3])
         fit_keys = ("n_epochs", "batch_size", "learning_rate")
         # The NSR networks read views the way the team's agent networks read observations.
         extractor = self.policy_kwargs.get("features_extractor_class") or self.policy_class.default_features_extractor_class
@@ -366,6 +365,21 @@ class NSRValueTransfer(RoutedTeam):
         return self.nsr_steps if self.nsr_phase_end is None else min(self.nsr_phase_end, self.nsr_steps)
 
     @property
+    def nsr_phase_end(self) -> int | None:
+        """With ``nsr_patience``: the env step at which the NSR phase ended early (None: it did not)."""
+        return self.nsr_phase.end
+
+    @property
+    def nsr_check_steps(self) -> list[int]:
+        """With ``nsr_patience``: the env steps of the NSR phase's checks."""
+        return self.nsr_phase.check_steps
+
+    @property
+    def nsr_holdout_losses(self) -> list[float]:
+        """With ``nsr_patience``: the held-out loss of each check."""
+        return self.nsr_phase.holdout_losses
+
+    @property
     def routed_fraction(self) -> float:
         """Of the agents' steps since the NSR phase, the fraction the experts took (NaN before any)."""
         return self.routed_agent_steps / self.learning_agent_steps if self.learning_agent_steps else float("nan")
@@ -376,23 +390,11 @@ class NSRValueTransfer(RoutedTeam):
         return "nsr" if num_timesteps < self.nsr_steps and not ended else "learn"
 
     def _check_nsr_phase(self) -> None:
-        """With ``nsr_patience``, every ``nsr_check_freq`` steps: fit on, score the held-out episodes, and end the
-        phase (``nsr_phase_end``) once the score has not improved on its best for ``nsr_patience`` checks."""
-        last = self.nsr_check_steps[-1] if self.nsr_check_steps else 0
-        n_episodes = self._nsr_collector.n_episodes
-        if self.num_timesteps - last < self.nsr_check_freq or n_episodes < HOLDOUT_EVERY:  # every env step: cheap
-            return
-        held_out = range(HOLDOUT_EVERY - 1, n_episodes, HOLDOUT_EVERY)
-        kept = [i for i in range(n_episodes) if i % HOLDOUT_EVERY != HOLDOUT_EVERY - 1]
-        seed = None if self.seed is None else self.seed + len(self.nsr_check_steps)
-        self.nsr_model.fit(*self._nsr_collector.samples(kept), seed=seed, **self._nsr_fit_kwargs)
-        loss = self.nsr_model.loss(*self._nsr_collector.samples(held_out))
-        self.nsr_check_steps.append(self.num_timesteps)
-        self.nsr_holdout_losses.append(loss)
-        self.logger.record("nsr/holdout_loss", loss)
-        losses = self.nsr_holdout_losses
-        if len(losses) - 1 - int(np.argmin(losses)) >= self.nsr_patience:
-            self.nsr_phase_end = self.num_timesteps
+        """With ``nsr_patience``: the NSR phase's check (:meth:`NSRPhase.check`), which may end it."""
+        loss = self.nsr_phase.check(self.nsr_model, self.num_timesteps, self.nsr_patience, self.nsr_check_freq, self.seed,
+                                    **self._nsr_fit_kwargs)  # fmt: skip
+        if loss is not None:
+            self.logger.record("nsr/holdout_loss", loss)
 
     def _expert_probability(self, phase: str) -> float | None:
         return self.delta if phase == "nsr" else None
@@ -446,15 +448,12 @@ class NSRValueTransfer(RoutedTeam):
             self.env.env_method("set_team_critic", TeamCritic(self.q_net_target.agents))
 
     def _fit_nsr(self) -> None:
-        if not self._nsr_collector.n_episodes:
-            raise RuntimeError(f"The NSR phase ended without a finished episode: raise nsr_steps ({self.nsr_steps})")
-        views, targets = self._nsr_collector.samples()
-        losses = self.nsr_model.fit(views, targets, seed=self.seed, **self._nsr_fit_kwargs)
+        views, targets, losses = self.nsr_phase.fit(self.nsr_model, seed=self.seed, **self._nsr_fit_kwargs)
         self.logger.record("nsr/fit_loss", losses[-1])
         self.logger.record("nsr/fit_samples", len(views))
         self.logger.record("nsr/phase_steps", self.nsr_phase_steps)
         if self.nsr_tau == AUTO:
-            distances = self._phase_distances(views, targets)
+            distances = self.nsr_phase.distances(self.nsr_model, views, targets)
             if self.nsr_routed_fraction is None:
                 self.auto_nsr_tau = two_class_threshold(distances[distances > 0].ravel())  # D of exactly 0 has no log
             else:
@@ -462,7 +461,7 @@ class NSRValueTransfer(RoutedTeam):
                 self.auto_nsr_tau = self.current_nsr_tau
             self.logger.record("nsr/auto_tau", self.auto_nsr_tau)
         self.nsr_fitted = True
-        self._nsr_collector = NSRCollector(self.gamma, self.n_step, self.nsr_target)
+        self.nsr_phase.forget_episodes()
 
     def _distil_experts(self) -> None:
         """With ``nsr_distil_steps``: fit the team's agent networks to the experts' q-values of the NSR phase's
@@ -474,13 +473,6 @@ class NSRValueTransfer(RoutedTeam):
             self.logger.record("nsr/distil_loss", loss)
             self.logger.record("nsr/distil_samples", len(self.nsr_distillation))
         self.nsr_distillation = ExpertValueDistillation()
-
-    def _phase_distances(self, views: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """D of the fitted NSR networks on the NSR phase's states, (n, n_agents); NaN where an agent had finished
-        (its view belongs to no episode of its own)."""
-        networks = self.nsr_model.numpy_networks()
-        nsr_values = np.stack([net(views[:, i])[:, 0] for i, net in enumerate(networks)], axis=1)
-        return nsr_distance(nsr_values, self._nsr_collector.expert_values(), np.isnan(targets))
 
     def compute_loss(self, replay_data: Any) -> th.Tensor:
         observations = replay_data.observations
@@ -520,7 +512,7 @@ class NSRValueTransfer(RoutedTeam):
         infos: list[dict[str, Any]],
     ) -> None:
         if self._current_phase == "nsr":
-            self._nsr_collector.add(dones, infos)
+            self.nsr_phase.add(dones, infos)
             if self.nsr_distil_steps:  # _last_obs is what each env's step started from, as the experts' q-values are
                 for team_obs, info in zip(self._last_obs["obs"], infos):
                     self.nsr_distillation.add(team_obs, info[keys.START_EXPERT_Q_VALUES])
