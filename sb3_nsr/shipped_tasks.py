@@ -18,7 +18,7 @@ from __future__ import annotations
 import functools
 
 from sb3_nsr.envs import gridworld_v0, pacman_player, pacman_v0, predator_prey_v0, prey_escape, scripted
-from sb3_nsr.registration import TeamTask, register_team_task
+from sb3_nsr.registration import TeamTask, register_team_task, team_tasks
 
 #: Both robots home, no collision: +10 each.
 GRID_SOLVED_RETURN = 20.0
@@ -76,3 +76,5 @@ register_team_task(
     opponents={pacman_v0.PACMAN_ENV_ID: pacman_player.PacManPlayerEnv},
     scripted_policies={"PacManSingleGhost-v0": scripted.chase_pacman, pacman_v0.PACMAN_ENV_ID: scripted.eat_pellets},
 )
+#: The team ids declared here (a user's declarations come after them in :func:`sb3_nsr.team_tasks`).
+SHIPPED_TEAM_IDS = tuple(team_tasks())

@@ -16,10 +16,11 @@ import sb3_nsr
 from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.envs import gridworld_v0
 from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
-from sb3_nsr.registration import policy_ids, team_task, team_tasks
+from sb3_nsr.registration import policy_ids, team_task
+from sb3_nsr.shipped_tasks import SHIPPED_TEAM_IDS
 from zoo.expert_quality import by_team_ghost_start, evaluate, shipped_policy
 
-SHIPPED = list(policy_ids())
+SHIPPED = list(policy_ids(list(SHIPPED_TEAM_IDS)))
 
 GRID_EXPERTS = [env_id for env_id in SHIPPED if env_id.startswith("GridWorld")]
 
@@ -58,7 +59,7 @@ def test_greedy_q_policy_errors(tmp_path):
         GreedyQPolicy(tmp_path / "broken.zip", normalize_images=False)
 
 
-@pytest.mark.parametrize("team_id", list(team_tasks()))
+@pytest.mark.parametrize("team_id", SHIPPED_TEAM_IDS)
 def test_load_experts_gives_one_checked_expert_per_agent(team_id, recwarn):
     env = gym.make(team_id)
     task = env.unwrapped.parallel_env

@@ -9,11 +9,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import sb3_nsr
 from sb3_nsr.envs import scripted
-from sb3_nsr.registration import scripted_policy, source_ids, team_tasks
+from sb3_nsr.registration import scripted_policy, team_task
+from sb3_nsr.shipped_tasks import SHIPPED_TEAM_IDS
 from wrappers import JointEnv, SingleAgentEnv
 
-TEAM_IDS = list(team_tasks())
-SOURCE_IDS = list(source_ids())
+# The shipped ids: a user's task that another test module declares (docs/examples/spread_task.py) is not known to
+# SubprocVecEnv's fresh workers, which import sb3_nsr alone; its own tests run it.
+TEAM_IDS = list(SHIPPED_TEAM_IDS)
+SOURCE_IDS = list(dict.fromkeys(source for team_id in TEAM_IDS for source in team_task(team_id).source_ids))
 
 
 @pytest.mark.parametrize("env_id", TEAM_IDS)

@@ -22,7 +22,7 @@ from sb3_nsr.common.torch_layers import SmallCNN
 from sb3_nsr.transfer import NSRCollector, NSRModel, expert_router, n_step_returns
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples, RoutedDictReplayBuffer
 from sb3_nsr.transfer.handover import large_margin_loss, q_filter
-from sb3_nsr.transfer.nsr_vft import runs_alone
+from sb3_nsr.transfer.handover import runs_alone
 from stubs import EXPERT_Q, GREEDY, routed_vec_env, stub_experts
 from wrappers import NSRRouter
 from wrappers.info_keys import EXECUTED_ACTION
@@ -601,7 +601,7 @@ def test_nsr_tau_auto_is_chosen_after_the_nsr_phase_and_saved(tmp_path):
 
 
 def test_routed_fraction_threshold_by_hand():
-    from sb3_nsr.transfer.nsr_vft import routed_fraction_threshold
+    from sb3_nsr.transfer.handover import routed_fraction_threshold
 
     sorted_d = np.arange(1.0, 11.0)  # D = 1, 2, ..., 10
     assert routed_fraction_threshold(sorted_d, 0.3) == 3.0  # 3 of the 10 states have D <= 3
@@ -697,7 +697,7 @@ def test_a_model_saved_with_a_count_of_team_envs_loads_with_their_fraction(tmp_p
 
 # ------------------------------------------------------------------------------------------- imitation on routed steps
 def test_large_margin_loss_by_hand():
-    from sb3_nsr.transfer.nsr_vft import large_margin_loss
+    from sb3_nsr.transfer.handover import large_margin_loss
 
     values = th.tensor([[[1.0, 2.0, 0.5], [3.0, 1.0, 2.5]],
                         [[0.0, 9.0, 0.0], [3.0, 1.0, 2.0]]])  # fmt: skip
@@ -799,7 +799,7 @@ def test_without_imitation_the_loss_is_the_td_loss_alone():
 
 def test_a_decaying_imitation_coef_weighs_the_margin_by_its_value_now():
     from sb3_nsr.common.value_decomposition import ValueDecomposition
-    from sb3_nsr.transfer.nsr_vft import large_margin_loss
+    from sb3_nsr.transfer.handover import large_margin_loss
 
     model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
                    imitation_coef=LinearSchedule(1.0, 0.0, 1.0), nsr_kwargs=dict(n_epochs=2, net_arch=[8]),

@@ -1,5 +1,12 @@
 """
-How NSR-VFT's team takes states over from its experts, beyond the paper's tau (all extensions):
+How NSR-VFT's team takes states over from its experts: the handover choices, in one place.
+
+* tau (``nsr_tau``): the paper's fixed number, a schedule, or ``"auto"``: from the NSR phase's distances, by their
+  two-class split or so that a routed fraction of its states (``nsr_routed_fraction``, a number or a schedule)
+  lies under it (:func:`tau_now`, :func:`routed_fraction_threshold`);
+* training episodes of the team's own, router off (``nsr_team_fraction``, handed out by :func:`runs_alone`);
+
+and beyond the paper's tau (all extensions):
 
 * DQfD's margin on the routed steps (:func:`large_margin_loss`), which may let go where the team's critic prefers
   another action (:func:`q_filter`);
@@ -16,19 +23,77 @@ How NSR-VFT's team takes states over from its experts, beyond the paper's tau (a
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch as th
 
 from sb3_nsr.common.policies import AgentQNetworks
+from sb3_nsr.common.ranges import check_ranges
 
+#: ``nsr_tau`` chosen from the NSR phase's distances.
+AUTO = "auto"
 #: ``nsr_handover``: by ``tau`` alone (the paper's), or also by the team's own critic.
 TAU, CRITIC = "tau", "critic"
 HANDOVERS = (TAU, CRITIC)
 #: ``nsr_distil_target``: the experts' q-values of every action, or only their greedy action's lead (the margin).
 VALUES, LEAD = "values", "lead"
 DISTIL_TARGETS = (VALUES, LEAD)
+
+
+def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> float:
+    """The smallest tau under which ``fraction`` of ``sorted_distances`` lie (0 for none: D is positive; a
+    fraction above 1 counts as 1, all of them)."""
+    count = math.ceil(min(fraction, 1.0) * len(sorted_distances))
+    return float(sorted_distances[count - 1]) if count > 0 else 0.0
+
+
+def runs_alone(slot: int, fraction: float) -> bool:
+    """
+    Whether the team runs episode slot ``slot`` without the router (``nsr_team_fraction``). Slots are numbered
+    across the envs first, ``slot = episode * n_envs + env``, and one slot in every ``1 / fraction`` goes to the
+    team: slot ``j`` does when ``floor((j + 1) * fraction) > floor(j * fraction)``. So a fraction of the
+    episodes that is exact after every few slots whatever ``n_envs`` is, without a random draw.
+    """
+    return math.floor((slot + 1) * fraction) > math.floor(slot * fraction)
+
+
+def tau_now(nsr_tau: Any, progress_remaining: float, routed_fraction: Any = None, phase_distances: np.ndarray | None = None,
+            auto_tau: float | None = None) -> float:  # fmt: skip
+    """
+    tau at this point of training: ``nsr_tau``'s schedule at ``progress_remaining`` (or the number it is); with
+    ``"auto"``, ``auto_tau`` (the two-class split, NaN before the NSR phase has ended), or with ``routed_fraction``
+    the D under which that fraction (its schedule's value now) of the NSR phase's sorted ``phase_distances`` lie.
+    """
+    if nsr_tau == AUTO and routed_fraction is not None and phase_distances is not None:
+        fraction = routed_fraction(progress_remaining) if callable(routed_fraction) else routed_fraction
+        return routed_fraction_threshold(phase_distances, fraction)
+    if nsr_tau == AUTO:
+        return math.nan if auto_tau is None else auto_tau
+    return float(nsr_tau(progress_remaining) if callable(nsr_tau) else nsr_tau)
+
+
+def check_handover(nsr_tau: Any, nsr_routed_fraction: Any, nsr_team_fraction: float, imitation_coef: Any,
+                   expert_margin: float, nsr_handover: str, nsr_distil_steps: int, nsr_distil_target: str) -> None:  # fmt: skip
+    """NSR-VFT's handover choices as :class:`sb3_nsr.transfer.NSRValueTransfer` takes them.
+
+    :raises ValueError: naming the choice that is out of range, or two that do not go together
+    """
+    if isinstance(nsr_tau, str) and nsr_tau != AUTO:
+        raise ValueError(f"nsr_tau must be a number, a schedule or {AUTO!r}, got {nsr_tau!r}")
+    if nsr_handover not in HANDOVERS:
+        raise ValueError(f"nsr_handover must be one of {HANDOVERS}, got {nsr_handover!r}")
+    check_ranges(nsr_distil_steps=nsr_distil_steps)
+    if nsr_distil_target not in DISTIL_TARGETS:
+        raise ValueError(f"nsr_distil_target must be one of {DISTIL_TARGETS}, got {nsr_distil_target!r}")
+    check_ranges(nsr_tau=nsr_tau, imitation_coef=imitation_coef, expert_margin=expert_margin, nsr_team_fraction=nsr_team_fraction)
+    if nsr_routed_fraction is not None:
+        if nsr_tau != AUTO:
+            raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r} "
+                             "(a fixed tau or a schedule needs nsr_routed_fraction=None)")
+        check_ranges(nsr_routed_fraction=nsr_routed_fraction)
 
 
 def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) -> th.Tensor:

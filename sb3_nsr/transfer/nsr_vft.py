@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -19,7 +18,17 @@ from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
 from sb3_nsr.registration import team_tasks
 from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
-from sb3_nsr.transfer.handover import CRITIC, DISTIL_TARGETS, HANDOVERS, ExpertValueDistillation, TeamCritic, large_margin_loss, q_filter
+from sb3_nsr.transfer.handover import (
+    AUTO,
+    CRITIC,
+    ExpertValueDistillation,
+    TeamCritic,
+    check_handover,
+    large_margin_loss,
+    q_filter,
+    runs_alone,
+    tau_now,
+)
 from sb3_nsr.transfer.nsr import TARGETS, NSRModel, two_class_threshold
 from sb3_nsr.transfer.nsr_phase import NSRPhase
 from sb3_nsr.transfer.routed import RoutedTeam
@@ -31,26 +40,6 @@ from wrappers.nsr_router import routing_statistic
 
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
-#: ``nsr_tau`` chosen from the NSR phase's distances.
-AUTO = "auto"
-
-
-def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> float:
-    """The smallest tau under which ``fraction`` of ``sorted_distances`` lie (0 for none: D is positive; a
-    fraction above 1 counts as 1, all of them)."""
-    count = math.ceil(min(fraction, 1.0) * len(sorted_distances))
-    return float(sorted_distances[count - 1]) if count > 0 else 0.0
-
-
-def runs_alone(slot: int, fraction: float) -> bool:
-    """
-    Whether the team runs episode slot ``slot`` without the router (``nsr_team_fraction``). Slots are numbered
-    across the envs first, ``slot = episode * n_envs + env``, and one slot in every ``1 / fraction`` goes to the
-    team: slot ``j`` does when ``floor((j + 1) * fraction) > floor(j * fraction)``. So a fraction of the
-    episodes that is exact after every few slots whatever ``n_envs`` is, without a random draw.
-    """
-    return math.floor((slot + 1) * fraction) > math.floor(slot * fraction)
-
 
 class NSRValueTransfer(RoutedTeam):
     """
@@ -204,24 +193,13 @@ class NSRValueTransfer(RoutedTeam):
             raise ValueError(f"nsr_target must be one of {TARGETS}, got {nsr_target!r}")
         if routing_rule not in RULES:
             raise ValueError(f"routing_rule must be one of {RULES}, got {routing_rule!r}")
-        if isinstance(nsr_tau, str) and nsr_tau != AUTO:
-            raise ValueError(f"nsr_tau must be a number, a schedule or {AUTO!r}, got {nsr_tau!r}")
         if nsr_bootstrap not in BOOTSTRAPS:
             raise ValueError(f"nsr_bootstrap must be one of {BOOTSTRAPS}, got {nsr_bootstrap!r}")
-        if nsr_handover not in HANDOVERS:
-            raise ValueError(f"nsr_handover must be one of {HANDOVERS}, got {nsr_handover!r}")
-        check_ranges(nsr_distil_steps=nsr_distil_steps)
-        if nsr_distil_target not in DISTIL_TARGETS:
-            raise ValueError(f"nsr_distil_target must be one of {DISTIL_TARGETS}, got {nsr_distil_target!r}")
-        check_ranges(nsr_tau=nsr_tau, n_step=n_step, delta=delta, nsr_steps=nsr_steps, imitation_coef=imitation_coef,
-                     expert_margin=expert_margin, nsr_team_fraction=nsr_team_fraction)  # fmt: skip
+        check_ranges(n_step=n_step, delta=delta, nsr_steps=nsr_steps)
         if nsr_patience is not None:
             check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
-        if nsr_routed_fraction is not None:
-            if nsr_tau != AUTO:
-                raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r} "
-                                 "(a fixed tau or a schedule needs nsr_routed_fraction=None)")
-            check_ranges(nsr_routed_fraction=nsr_routed_fraction)
+        check_handover(nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin, nsr_handover,
+                       nsr_distil_steps, nsr_distil_target)  # fmt: skip
         imitates = callable(imitation_coef) or imitation_coef > 0
         if nsr_bootstrap == "executed" or imitates:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
@@ -320,13 +298,8 @@ class NSRValueTransfer(RoutedTeam):
         """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is; with
         ``"auto"``, the one chosen (NaN before the NSR phase has ended), or with ``nsr_routed_fraction`` the D
         under which that fraction (its schedule's value now) of the NSR phase's states lie."""
-        tau, progress = self.nsr_tau, self._current_progress_remaining
-        if tau == AUTO and self.nsr_routed_fraction is not None and self.nsr_phase_distances is not None:
-            fraction = self.nsr_routed_fraction
-            return routed_fraction_threshold(self.nsr_phase_distances, fraction(progress) if callable(fraction) else fraction)
-        if tau == AUTO:
-            return math.nan if self.auto_nsr_tau is None else self.auto_nsr_tau
-        return float(tau(progress) if callable(tau) else tau)
+        return tau_now(self.nsr_tau, self._current_progress_remaining, self.nsr_routed_fraction, self.nsr_phase_distances,
+                       self.auto_nsr_tau)  # fmt: skip
 
     @property
     def current_imitation_coef(self) -> float:
