@@ -51,6 +51,9 @@ class TeamTask:
     :param solved_return: the team return of a solved episode, if the task has one
     :param nsr_reset_options: the ``reset`` options of the NSR phase's episodes
     :param scripted_policies: hand-written policies of source or opponent ids (observation -> action)
+    :param policy_metrics: per source or opponent id, extra measures of an episode (name -> rewards -> number)
+    :param source_kwargs: per agent, the ``gym.make`` keyword arguments of its source task as the agent starts in
+        the team task
     """
 
     env_id: str
@@ -60,6 +63,8 @@ class TeamTask:
     solved_return: float | None = None
     nsr_reset_options: dict[str, Any] = field(default_factory=dict)
     scripted_policies: dict[str, Callable[[Any], int]] = field(default_factory=dict)
+    policy_metrics: dict[str, dict[str, Callable[[list[float]], float]]] = field(default_factory=dict)
+    source_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def solved_threshold(self) -> float | None:
@@ -100,6 +105,8 @@ def register_team_task(
     solved_return: float | None = None,
     nsr_reset_options: Mapping[str, Any] | None = None,
     scripted_policies: Mapping[str, Callable[[Any], int]] | None = None,
+    policy_metrics: Mapping[str, Mapping[str, Callable[[list[float]], float]]] | None = None,
+    source_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> TeamTask:
     """
     Declare a team task and register its Gymnasium ids.
@@ -122,6 +129,11 @@ def register_team_task(
         ``nsr_reset_options`` wins
     :param scripted_policies: for source or opponent ids, a hand-written policy that reads the same observation as
         the trained one (observation -> action): the baseline ``zoo.expert_quality`` shows beside it
+    :param policy_metrics: for source or opponent ids, measures of an episode besides its success and length, by
+        name: a function of the episode's rewards (Pac-Man's pellets), shown by ``zoo.expert_quality``
+    :param source_kwargs: for agents of ``sources``, the ``gym.make`` keyword arguments under which their source
+        task starts as the agent does in the team task (Pac-Man's ghosts: their own start), where several agents
+        share a source; ``zoo.expert_quality`` plays each agent's expert so
     :return: the declaration, as :func:`team_task` gives it back
     :raises ValueError: ``sources`` names a source id that nobody registered
     """
@@ -132,9 +144,12 @@ def register_team_task(
     unknown = sorted(set(sources.values()) - set(gym.registry))
     if unknown:
         raise ValueError(f"{env_id}: source ids {unknown} are not registered; give them in source_envs")
-    strangers = sorted(set(scripted_policies or {}) - set(sources.values()) - set(opponents or {}))
-    if strangers:
-        raise ValueError(f"{env_id}: scripted_policies names {strangers}, neither a source nor an opponent id")
+    for name, given in (("scripted_policies", scripted_policies), ("policy_metrics", policy_metrics)):
+        strangers = sorted(set(given or {}) - set(sources.values()) - set(opponents or {}))
+        if strangers:
+            raise ValueError(f"{env_id}: {name} names {strangers}, neither a source nor an opponent id")
+    if strangers := sorted(set(source_kwargs or {}) - set(sources)):
+        raise ValueError(f"{env_id}: source_kwargs names {strangers}, not agents of sources")
     _register(env_id, functools.partial(_team_env, parallel_env))
     task = TeamTask(
         env_id,
@@ -144,6 +159,8 @@ def register_team_task(
         None if solved_return is None else float(solved_return),
         dict(nsr_reset_options or {}),
         dict(scripted_policies or {}),
+        {policy_id: dict(metrics) for policy_id, metrics in (policy_metrics or {}).items()},
+        {agent: dict(kwargs) for agent, kwargs in (source_kwargs or {}).items()},
     )
     _TEAM_TASKS[env_id] = task
     return task
@@ -195,3 +212,8 @@ def scripted_policy(policy_id: str) -> Callable[[Any], int] | None:
         if policy_id in task.scripted_policies:
             return task.scripted_policies[policy_id]
     return None
+
+
+def policy_metrics(policy_id: str) -> dict[str, Callable[[list[float]], float]]:
+    """The extra measures of an episode a declared team task gives for this source or opponent id (by name)."""
+    return next((task.policy_metrics[policy_id] for task in _TEAM_TASKS.values() if policy_id in task.policy_metrics), {})

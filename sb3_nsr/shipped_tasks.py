@@ -75,6 +75,9 @@ register_team_task(
     source_envs={"PacManSingleGhost-v0": functools.partial(pacman_v0.parallel_env, num_ghosts=1)},
     opponents={pacman_v0.PACMAN_ENV_ID: pacman_player.PacManPlayerEnv},
     scripted_policies={"PacManSingleGhost-v0": scripted.chase_pacman, pacman_v0.PACMAN_ENV_ID: scripted.eat_pellets},
+    policy_metrics={pacman_v0.PACMAN_ENV_ID: {"pellets": pacman_player.pellets_eaten}},
+    # Both ghosts read one expert, trained from random starts; each of them starts from its own 'G'.
+    source_kwargs={f"ghost_{i}": {"ghost_starts": (i,)} for i in range(2)},
 )
 #: The team ids declared here (a user's declarations come after them in :func:`sb3_nsr.team_tasks`).
 SHIPPED_TEAM_IDS = tuple(team_tasks())

@@ -18,7 +18,7 @@ from sb3_nsr.envs import gridworld_v0
 from sb3_nsr.envs.opponents import EXPERT_DIR_VARIABLE, GreedyQPolicy, model_path
 from sb3_nsr.registration import policy_ids, team_task
 from sb3_nsr.shipped_tasks import SHIPPED_TEAM_IDS
-from zoo.expert_quality import by_team_ghost_start, evaluate, shipped_policy
+from zoo.expert_quality import by_agent_start, evaluate, shipped_policy
 
 SHIPPED = list(policy_ids(list(SHIPPED_TEAM_IDS)))
 
@@ -123,8 +123,8 @@ def test_shipped_policy_is_as_good_as_its_metadata(env_id):
     assert abs(result["mean_length"] - recorded["mean_length"]) <= 4 * length_noise
 
 
-def test_by_team_ghost_start_plays_each_ghost_from_its_own_start():
-    results = by_team_ghost_start(shipped_policy("PacManSingleGhost-v0"), n_episodes=3)
+def test_by_agent_start_plays_each_ghost_from_its_own_start():
+    results = by_agent_start("PacMan-v0", shipped_policy("PacManSingleGhost-v0"), n_episodes=3)
     assert list(results) == ["ghost_0", "ghost_1"]
     # ghost_0 starts where the expert was trained: its numbers are the source task's own.
     assert results["ghost_0"] == evaluate("PacManSingleGhost-v0", shipped_policy("PacManSingleGhost-v0"), 3)

@@ -92,6 +92,23 @@ def test_register_layout_declares_a_team_id_and_its_source_ids():
     assert scripted_policy("TinyTestRobot1-v0") is scripted_policy("GridWorldMap1Robot1-v0") is scripted.shortest_path_to_goal
 
 
+def test_what_a_tool_needs_of_a_task_is_declared_for_ids_and_agents_of_the_task():
+    from sb3_nsr.registration import policy_metrics
+
+    assert policy_metrics("PacManPlayer-v0")["pellets"]([1.0, 0.0, 1.0, -9.0, 1.0]) == 3.0  # a pellet, +1 each
+    assert policy_metrics("PacManSingleGhost-v0") == {}
+    from zoo.expert_quality import evaluate
+
+    assert evaluate("PacManPlayer-v0", scripted_policy("PacManPlayer-v0"), n_episodes=1)["mean_pellets"] > 0
+    assert sb3_nsr.team_task("PacMan-v0").source_kwargs == {"ghost_0": {"ghost_starts": (0,)}, "ghost_1": {"ghost_starts": (1,)}}
+    with pytest.raises(ValueError, match=r"policy_metrics names \['Elsewhere-v0'\]"):
+        sb3_nsr.register_team_task("Strays-v0", lambda: None, sources={"agent": "PredatorPreySingle-v0"},
+                                   policy_metrics={"Elsewhere-v0": {"x": len}})  # fmt: skip
+    with pytest.raises(ValueError, match=r"source_kwargs names \['stranger'\], not agents of sources"):
+        sb3_nsr.register_team_task("Strays-v0", lambda: None, sources={"agent": "PredatorPreySingle-v0"},
+                                   source_kwargs={"stranger": {}})  # fmt: skip
+
+
 def test_a_scripted_policy_is_declared_for_a_policy_id_of_the_task():
     assert scripted_policy("PacManPlayer-v0") is scripted.eat_pellets and scripted_policy("NoSuchPolicy-v0") is None
     with pytest.raises(ValueError, match=r"scripted_policies names \['Elsewhere-v0'\], neither a source nor an opponent id"):

@@ -5,8 +5,10 @@
 
 Prints the Markdown tables of ``BENCHMARKS.md``: every policy of the declared team tasks (their opponents and
 their agents' source tasks, :func:`sb3_nsr.register_team_task`; ``--team`` for some) beside a random one and
-the hand-written one the task declares (``scripted_policies``: the shipped tasks declare one for each); and for ``PacMan-v0`` the ghost expert from each ghost's start in the
-team task. Every policy plays the same seeded episodes of its task.
+the hand-written one the task declares (``scripted_policies``: the shipped tasks declare one for each), with
+the extra measures it declares (``policy_metrics``: Pac-Man's pellets); and where agents share a source task
+and the team task declares their starts (``source_kwargs``: ``PacMan-v0``'s ghosts), each agent's expert from
+its own start. Every policy plays the same seeded episodes of its task.
 "Success" is what the task's agent wants: the episode's last ``info["is_success"]`` where the task reports
 it (the prey and Pac-Man: not caught before the step limit), else termination (reaching the goal, catching
 the prey or Pac-Man).
@@ -24,7 +26,7 @@ import numpy as np
 import sb3_nsr  # noqa: F401  (declares the shipped tasks)
 from sb3_nsr.envs.opponents import shipped_policy as shipped_greedy_policy
 from sb3_nsr.envs.opponents import use_expert_dir
-from sb3_nsr.registration import policy_ids, scripted_policy
+from sb3_nsr.registration import policy_ids, policy_metrics, scripted_policy, team_task, team_tasks
 from zoo.hyperparams import UsageError
 from zoo.runs import play_episode
 from zoo.user_tasks import add_task_arguments, import_task_modules
@@ -36,15 +38,14 @@ def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_
     """
     Play ``n_episodes`` episodes with seeds ``seed, seed + 1, ...``.
 
-    :return: ``episodes``, ``success_rate``, ``mean_return``, ``std_return``, ``mean_length``, ``std_length`` and, for Pac-Man's
-        own task, ``mean_pellets``
+    :return: ``episodes``, ``success_rate``, ``mean_return``, ``std_return``, ``mean_length``, ``std_length`` and,
+        for every extra measure its team task declares (``policy_metrics``: Pac-Man's pellets), ``mean_<name>``
     """
     env = gym.make(env_id, **env_kwargs)
     episodes = [play_episode(env, policy, seed + episode) for episode in range(n_episodes)]
+    env.close()
     returns, lengths = [sum(e.rewards) for e in episodes], [len(e.rewards) for e in episodes]
     successes = [bool(e.last_info.get("is_success", e.terminated)) for e in episodes]
-    pellets = [sum(max(r, 0.0) for r in e.rewards) for e in episodes]
-    env.close()
     result: dict[str, float] = {
         "episodes": n_episodes,
         "success_rate": float(np.mean(successes)),
@@ -53,23 +54,19 @@ def evaluate(env_id: str, policy: Policy, n_episodes: int, seed: int = 0, **env_
         "mean_length": float(np.mean(lengths)),
         "std_length": float(np.std(lengths)),
     }
-    if env_id == "PacManPlayer-v0":
-        result["mean_pellets"] = float(np.mean(pellets))
+    for name, measure in policy_metrics(env_id).items():
+        result[f"mean_{name}"] = float(np.mean([measure(e.rewards) for e in episodes]))
     return result
 
 
-def by_team_ghost_start(policy: Policy, n_episodes: int, seed: int = 0) -> dict[str, dict[str, float]]:
+def by_agent_start(team_id: str, policy: Policy, n_episodes: int, seed: int = 0) -> dict[str, dict[str, float]]:
     """
-    A ghost policy in the ghost's source task, started from each ghost's start in ``PacMan-v0``.
-
-    Both ghosts of the team share one expert, trained from random starts; the source task with
-    ``ghost_starts=(i,)`` is the same world seen from ghost ``i``'s start.
+    A source task's policy started as each agent of ``team_id`` starts, for the agents that share a source and
+    whose starts the task declares (``source_kwargs``: Pac-Man's ghosts share one expert, trained from random
+    starts, and each starts from its own ``G``).
     """
-    team = gym.make("PacMan-v0").unwrapped.parallel_env
-    return {
-        agent: evaluate("PacManSingleGhost-v0", policy, n_episodes, seed, ghost_starts=(start,))
-        for agent, start in zip(team.possible_agents, team.ghost_starts)
-    }
+    task = team_task(team_id)
+    return {agent: evaluate(task.sources[agent], policy, n_episodes, seed, **kwargs) for agent, kwargs in task.source_kwargs.items()}
 
 
 def shipped_policy(env_id: str) -> Policy:
@@ -111,25 +108,29 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             result = evaluate(env_id, policy, args.episodes)
             cell = f"{100 * result['success_rate']:.0f}%, {result['mean_length']:.1f}"
-            if "mean_pellets" in result:
-                cell += f", {result['mean_pellets']:.1f} pellets"
+            cell += "".join(f", {result[f'mean_{name}']:.1f} {name}" for name in policy_metrics(env_id))
             cells.append(cell)
         print(f"| `{env_id}` | " + " | ".join(cells) + " |")
-    if "PacManSingleGhost-v0" in policies:
-        ghost_table(args.episodes)
+    for team_id in args.team or team_tasks():
+        if team_task(team_id).source_kwargs:
+            start_table(team_id, args.episodes)
     return 0
 
 
-def ghost_table(n_episodes: int) -> None:
-    """The ghost expert from each ghost's start in ``PacMan-v0``, beside the scripted chaser."""
-    print("\nThe ghosts' policies in `PacManSingleGhost-v0`, started where each ghost of `PacMan-v0` starts\n")
-    print("| team agent | shipped DQN: capture, mean return | scripted |")
-    print("|---|---:|---:|")
-    ghost = "PacManSingleGhost-v0"
-    expert, scripted = (by_team_ghost_start(policy, n_episodes) for policy in (shipped_policy(ghost), scripted_policy(ghost)))
-    for agent in expert:
-        cells = [f"{100 * r[agent]['success_rate']:.0f}%, {r[agent]['mean_return']:.1f}" for r in (expert, scripted)]
-        print(f"| `{agent}` | " + " | ".join(cells) + " |")
+def start_table(team_id: str, n_episodes: int) -> None:
+    """Each agent's expert from the agent's own start in ``team_id`` (:func:`by_agent_start`), beside the scripted
+    policy of its source task."""
+    task = team_task(team_id)
+    for source_id in dict.fromkeys(task.sources[agent] for agent in task.source_kwargs):
+        print(f"\nThe policies of `{source_id}`, started where each agent of `{team_id}` starts\n")
+        print("| team agent | shipped DQN: success, mean return | scripted |")
+        print("|---|---:|---:|")
+        scripted = scripted_policy(source_id)
+        expert = by_agent_start(team_id, shipped_policy(source_id), n_episodes)
+        alike = by_agent_start(team_id, scripted, n_episodes) if scripted else {}
+        for agent in (a for a in expert if task.sources[a] == source_id):
+            cells = [f"{100 * r[agent]['success_rate']:.0f}%, {r[agent]['mean_return']:.1f}" if agent in r else "" for r in (expert, alike)]
+            print(f"| `{agent}` | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

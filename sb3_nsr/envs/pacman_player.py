@@ -47,6 +47,11 @@ def scripted_ghost_action(
     return candidates[min(int(uniform() * len(candidates)), len(candidates) - 1)]
 
 
+def pellets_eaten(rewards: Sequence[float]) -> float:
+    """The pellets Pac-Man ate in an episode of this task, from its rewards (one ``PELLET_REWARD`` each)."""
+    return sum(r for r in rewards if r > 0) / PELLET_REWARD
+
+
 class PacManPlayerEnv(gymnasium.Env):
     """
     Pac-Man's own task: Pac-Man is the single learner and eats pellets while ``num_ghosts`` scripted ghosts
