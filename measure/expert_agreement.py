@@ -60,7 +60,6 @@ class ExpertAgreementCallback(BaseCallback):
         return counts
 
 
-
 class AgreementRows(BaseCallback):
     """After each evaluation of its parent: the agreement since the previous one and the team alone's return."""
 

@@ -208,12 +208,14 @@ def policy_ids(team_ids: list[str] | None = None) -> tuple[str, ...]:
 
 def scripted_policy(policy_id: str) -> Callable[[Any], int] | None:
     """The hand-written policy a declared team task gives for this source or opponent id (None: none given)."""
-    for task in _TEAM_TASKS.values():
-        if policy_id in task.scripted_policies:
-            return task.scripted_policies[policy_id]
-    return None
+    return _declared("scripted_policies", policy_id, None)
 
 
 def policy_metrics(policy_id: str) -> dict[str, Callable[[list[float]], float]]:
     """The extra measures of an episode a declared team task gives for this source or opponent id (by name)."""
-    return next((task.policy_metrics[policy_id] for task in _TEAM_TASKS.values() if policy_id in task.policy_metrics), {})
+    return _declared("policy_metrics", policy_id, {})
+
+
+def _declared(what: str, policy_id: str, default: Any) -> Any:
+    """What the first declared team task that names ``policy_id`` in its field ``what`` gives for it."""
+    return next((getattr(task, what)[policy_id] for task in _TEAM_TASKS.values() if policy_id in getattr(task, what)), default)

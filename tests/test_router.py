@@ -23,8 +23,6 @@ def test_routing_statistic_by_hand():
     np.testing.assert_array_equal(routing_statistic(d, "per_agent"), [0.5, 2.0, 1.0, 3.0, 0.2])
 
 
-
-
 def make_router(**kwargs):
     return NSRRouter(gym.make("GridWorldMap1-v0"), experts=kwargs.pop("experts", None) or stub_experts(), **kwargs)
 

@@ -279,4 +279,3 @@ class NSRRouter(gym.Wrapper):
         if terminated or truncated:
             info[keys.FINAL_EXPERT_VALUES] = next_q_values.max(axis=1)
         return obs, reward, terminated, truncated, info
-

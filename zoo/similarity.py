@@ -269,8 +269,8 @@ def write_csv(rows: list[Row], path: Path) -> Path:
 def top_table(rows: list[Row]) -> str:
     """Per robot, its ``TOP_K`` cells of largest ``D`` and their distance to the doorway."""
     lines = [("agent", "rank", "cell", "D", "doorway distance", "visits")]
-    for agent in dict.fromkeys(r.agent for r in rows):
-        for rank, r in enumerate(largest(rows, agent), 1):
+    for agent, top in top_cells(rows).items():
+        for rank, r in enumerate(top, 1):
             lines.append((agent, str(rank), f"({r.row}, {r.col})", f"{r.D:.4f}", str(r.doorway_distance), str(r.visits)))
     widths = [max(len(line[i]) for line in lines) for i in range(len(lines[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in lines)

@@ -14,6 +14,7 @@ from gymnasium import spaces
 
 from sb3_nsr.envs.predator_prey_v0 import PredatorPreyEnv
 
+
 def scripted_chaser_action(adversary_pos: np.ndarray, prey_pos: np.ndarray) -> int:
     """
     A scripted chaser's action: head straight for the prey.

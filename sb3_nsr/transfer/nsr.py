@@ -257,4 +257,3 @@ class NSRModel(nn.Module):
             squared += float(((self(obs_tensor[start : start + batch_size]) - target.nan_to_num())[known] ** 2).sum())
             count += int(known.sum())
         return squared / count if count else float("nan")
-

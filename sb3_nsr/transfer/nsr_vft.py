@@ -41,6 +41,7 @@ from wrappers.nsr_router import routing_statistic
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
 
+
 class NSRValueTransfer(RoutedTeam):
     """
     NSR-VFT: learn where the team task differs from the agents' source tasks, and let the experts act

@@ -75,4 +75,3 @@ class RoutedTeam(ValueDecomposition):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_current_phase"]
-

@@ -65,4 +65,3 @@ def main(argv: list[str] | None = None) -> int:
     path = report(args.suite, SUITES[args.suite], out, args.threshold_from)
     print(path.read_text())
     return 0
-

@@ -18,6 +18,7 @@ from zoo.benchmark.suites import N_EVALUATIONS, ROUTING, SMALL_BUDGET, Experimen
 from zoo.callbacks import TEAM_ALONE
 from zoo.runs import in_fresh_processes, shipped_run
 
+
 @dataclass(frozen=True)
 class Job:
     experiment: str

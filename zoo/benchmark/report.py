@@ -16,6 +16,7 @@ from zoo.callbacks import TEAM_ALONE
 from zoo.curves import align, draw_mean_std, read_evaluations
 from zoo.runs import team_returns
 
+
 @dataclass
 class Curves:
     """The finished seeds of one label: evaluation steps and returns (seeds, points); for an NSR learner whose
