@@ -681,18 +681,31 @@ def test_team_episodes_with_one_env_alternate_with_routed_ones():
 def test_a_model_saved_with_a_count_of_team_envs_loads_with_their_fraction(tmp_path):
     model = NSRVDN("MlpPolicy", routed_vec_env(n_envs=4), nsr_steps=200, seed=0, **SMALL)
     model.save(tmp_path / "model.zip")
-    # What a zip of before nsr_team_fraction holds: the count, nsr_team_envs.
+    # What a zip of before nsr_team_fraction holds: the handover's choices as flat attributes, and a count of
+    # team envs, nsr_team_envs.
     with zipfile.ZipFile(tmp_path / "model.zip") as old:
         files = {name: old.read(name) for name in old.namelist()}
     data = json.loads(files["data"])
-    del data["nsr_team_fraction"], data["nsr_team_episodes"]
-    data["nsr_team_envs"] = 2
+    del data["handover"]
+    data.update(nsr_tau=0.25, imitation_coef=0.5, expert_margin=0.8, nsr_team_envs=2)
     files["data"] = json.dumps(data).encode()
     with zipfile.ZipFile(tmp_path / "old.zip", "w") as new:
         for name, content in files.items():
             new.writestr(name, content)
     loaded = NSRVDN.load(tmp_path / "old.zip", env=routed_vec_env(n_envs=4))
     assert loaded.nsr_team_fraction == 0.5 and not hasattr(loaded, "nsr_team_envs")
+    assert (loaded.handover.tau, loaded.handover.imitation_coef, loaded.nsr_tau) == (0.25, 0.5, 0.25)
+
+
+def test_the_flat_handover_attributes_are_the_handovers_fields(tmp_path):
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=0.5, imitation_q_filter=True, seed=0, **SMALL)
+    assert (model.handover.tau, model.handover.q_filter) == (0.5, True)
+    model.nsr_tau = 0.75  # written through to the handover
+    assert model.handover.tau == 0.75 and "nsr_tau" not in vars(model)
+    model.save(tmp_path / "model.zip")
+    assert NSRVDN.load(tmp_path / "model.zip").nsr_tau == 0.75
+    loaded = NSRVDN.load(tmp_path / "model.zip", nsr_tau=0.125)  # SB3's load() sets its keyword arguments in __dict__
+    assert (loaded.handover.tau, loaded.current_nsr_tau) == (0.125, 0.125) and "nsr_tau" not in vars(loaded)
 
 
 # ------------------------------------------------------------------------------------------- imitation on routed steps

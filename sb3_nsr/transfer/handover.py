@@ -1,5 +1,6 @@
 """
-How NSR-VFT's team takes states over from its experts: the handover choices, in one place.
+How NSR-VFT's team takes states over from its experts: the handover choices, in one place, held by a
+:class:`Handover` (``NSRValueTransfer.handover``; the learner takes them as flat SB3-style keyword arguments):
 
 * tau (``nsr_tau``): the paper's fixed number, a schedule, or ``"auto"``: from the NSR phase's distances, by their
   two-class split or so that a routed fraction of its states (``nsr_routed_fraction``, a number or a schedule)
@@ -25,6 +26,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -32,6 +34,8 @@ import torch as th
 
 from sb3_nsr.common.policies import AgentQNetworks
 from sb3_nsr.common.ranges import check_ranges
+from sb3_nsr.transfer.nsr import two_class_threshold
+from wrappers.nsr_router import routing_statistic
 
 #: ``nsr_tau`` chosen from the NSR phase's distances.
 AUTO = "auto"
@@ -94,6 +98,130 @@ def check_handover(nsr_tau: Any, nsr_routed_fraction: Any, nsr_team_fraction: fl
             raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r} "
                              "(a fixed tau or a schedule needs nsr_routed_fraction=None)")
         check_ranges(nsr_routed_fraction=nsr_routed_fraction)
+
+
+@dataclass
+class Handover:
+    """
+    NSR-VFT's handover choices and what they have chosen so far, saved with the model. Each field is a keyword
+    argument of :class:`sb3_nsr.transfer.NSRValueTransfer` and an attribute of the learner, under the name in
+    brackets below (:class:`sb3_nsr.common.delegated.Delegated`).
+
+    :param tau: (``nsr_tau``) the paper's similarity threshold tau: the experts act where ``D <= nsr_tau``; a
+        number, or a schedule as SB3 takes one (a function of the remaining progress, from 1 to 0; the zoo's
+        ``lin_<x>``), read at every env step (``current_nsr_tau``, logged as ``nsr/tau``), or ``"auto"``: at the end
+        of the NSR phase, the split of D on the phase's own states into two classes on a log scale
+        (:func:`sb3_nsr.transfer.nsr.two_class_threshold`), kept in ``auto_nsr_tau`` and saved with the model
+    :param routed_fraction: (``nsr_routed_fraction``) with ``nsr_tau="auto"``, tau is set so that this fraction of
+        the NSR phase's states would be routed (a quantile of the routing rule's D there) instead of by the
+        two-class split: a number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau
+        that fits any task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first
+        sixth of training and then hands them over linearly
+    :param team_fraction: (``nsr_team_fraction``) the fraction of the training episodes after the NSR phase that run
+        without the router, an extension: there the team acts, and explores, as its plain learner does, beside the
+        routed episodes, so that it learns the values of its own actions in the states the experts take over
+        elsewhere; 0 (the paper's) routes every episode. Episodes are handed out by :func:`runs_alone`, so with
+        ``n_envs`` a multiple of ``1 / nsr_team_fraction`` the same envs always run alone (0.5 of 4 envs: envs 1 and
+        3), and with one env its episodes alternate. The routed fraction counts their steps as the team's
+    :param imitation_coef: (``imitation_coef``) weight of DQfD's large-margin loss (:func:`large_margin_loss`) on
+        the routed steps, an extension: the team learns to choose its experts' actions where they acted, so that
+        when tau hands a state to the team (a decaying ``nsr_tau`` schedule), or the team is deployed without its
+        experts, its greedy action there is the expert's (without it the team alone solved none of the grid maps
+        measured, ``BENCHMARKS.md``); 0 is the paper's NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to
+        0, so that the TD loss alone decides the team's actions by the end, also in the states the experts acted
+        in). Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
+    :param expert_margin: (``expert_margin``) the margin by which the expert's action must lead the others (DQfD's
+        0.8)
+    :param q_filter: (``imitation_q_filter``) apply the margin only where the team's own critic (the target network)
+        values the expert's action at least as high as every other (:func:`q_filter`, Nair et al. 2018), an
+        extension: the team takes a state over, as far as the margin goes, once its own values say another action
+        does better there, so that the margin cannot hold it at its experts' level where they are wrong
+    :param mode: (``nsr_handover``) ``"tau"`` (the paper's: the experts act wherever ``D <= nsr_tau``) or
+        ``"critic"`` (an extension, :mod:`sb3_nsr.transfer.handover`): besides ``D <= nsr_tau``, the team's own
+        critic (its target network, given to the routers at every target update) must agree with the expert there,
+        so that the team takes a state over, agent by agent, once its values say another action does better; meant
+        with ``nsr_distil_steps``, without which the untrained critic disagrees nearly everywhere and nothing is
+        routed at first
+    :param distil_steps: (``nsr_distil_steps``) at the NSR phase's end, this many gradient steps fit the team's
+        agent networks to the experts' q-values of the phase's states
+        (:class:`sb3_nsr.transfer.handover.ExpertValueDistillation`), and the target network is synchronised, an
+        extension; 0 for none
+    :param distil_target: (``nsr_distil_target``) what the team's agent networks are fitted to: ``"values"``, the
+        experts' q-values of every action, or ``"lead"``, only their greedy actions' lead by ``expert_margin``
+        (DQfD's margin), so that the team's greedy actions are the experts' while its values stay its own
+    """
+
+    tau: Any = 1.0
+    routed_fraction: Any = None
+    team_fraction: float = 0.0
+    imitation_coef: Any = 1.0
+    expert_margin: float = 0.8
+    q_filter: bool = False
+    mode: str = TAU
+    distil_steps: int = 0
+    distil_target: str = VALUES
+    #: (``auto_nsr_tau``) with tau ``"auto"``: the tau chosen at the NSR phase's end
+    auto_tau: float | None = None
+    #: (``nsr_phase_distances``) with ``routed_fraction``: the routing rule's D on the NSR phase's states, sorted
+    phase_distances: np.ndarray | None = None
+    #: (``nsr_team_episodes``) with ``team_fraction``: each training env's episodes finished since the NSR phase
+    team_episodes: np.ndarray | None = None
+
+    def check(self) -> None:
+        """:func:`check_handover` of the choices."""
+        check_handover(self.tau, self.routed_fraction, self.team_fraction, self.imitation_coef, self.expert_margin,
+                       self.mode, self.distil_steps, self.distil_target)  # fmt: skip
+
+    @property
+    def imitates(self) -> bool:
+        """Whether the margin is on at some point of training."""
+        return callable(self.imitation_coef) or self.imitation_coef > 0
+
+    def tau_now(self, progress_remaining: float) -> float:
+        """:func:`tau_now` of these choices."""
+        return tau_now(self.tau, progress_remaining, self.routed_fraction, self.phase_distances, self.auto_tau)
+
+    def imitation_coef_now(self, progress_remaining: float) -> float:
+        """``imitation_coef``'s schedule at ``progress_remaining``, or the number it is."""
+        coef = self.imitation_coef
+        return float(coef(progress_remaining) if callable(coef) else coef)
+
+    def choose_tau(self, distances: np.ndarray, rule: str, progress_remaining: float) -> float:
+        """
+        At the NSR phase's end, with tau ``"auto"``: choose tau from D on the phase's states, (states, n_agents),
+        by the two-class split of its positive values (D of exactly 0 has no log), or with ``routed_fraction``
+        from the routing rule's D there.
+
+        :return: the tau chosen, ``auto_tau``
+        """
+        if self.routed_fraction is None:
+            self.auto_tau = two_class_threshold(distances[distances > 0].ravel())
+        else:
+            self.phase_distances = np.sort(routing_statistic(distances, rule))
+            self.auto_tau = self.tau_now(progress_remaining)
+        return self.auto_tau
+
+    def team_runs_alone(self, env_index: int, n_envs: int) -> bool:
+        """Whether env ``env_index``'s next episode runs without the router (:func:`runs_alone`), counting
+        ``team_episodes`` from 0 for every env first."""
+        if self.team_episodes is None or len(self.team_episodes) != n_envs:
+            self.team_episodes = np.zeros(n_envs, dtype=np.int64)
+        return runs_alone(int(self.team_episodes[env_index]) * n_envs + env_index, self.team_fraction)
+
+    def margin_loss(self, agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor,
+                    critic_values: th.Tensor | None = None) -> tuple[th.Tensor, float | None]:  # fmt: skip
+        """
+        DQfD's margin (:func:`large_margin_loss`) on the routed pairs, those the critic disagrees on left out with
+        ``q_filter`` (:func:`q_filter` of ``critic_values``, the target network's).
+
+        :return: the loss, and with ``q_filter`` the fraction of the routed pairs kept
+        """
+        kept = None
+        if self.q_filter:
+            filtered = q_filter(critic_values, actions, routed)
+            kept = (filtered.sum() / routed.sum().clamp(min=1.0)).item()
+            routed = filtered
+        return large_margin_loss(agent_values, actions, routed, self.expert_margin), kept
 
 
 def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) -> th.Tensor:

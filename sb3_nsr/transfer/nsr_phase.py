@@ -93,8 +93,9 @@ class NSRPhase:
         self.collector = NSRCollector(collector.gamma, collector.n_step, collector.target)
 
     @classmethod
-    def restored(cls, collector: NSRCollector, check_steps: list[int], holdout_losses: list[float], end: int | None) -> NSRPhase:
-        """The phase of a learner saved before it was one object, from the attributes it saved."""
+    def restored(cls, collector: NSRCollector) -> NSRPhase:
+        """The phase of a learner saved before it was one object, from its collector (its checks and end follow as
+        the learner's flat attributes, :class:`sb3_nsr.common.delegated.Delegated`)."""
         phase = cls(collector.gamma, collector.n_step, collector.target)
-        phase.collector, phase.check_steps, phase.holdout_losses, phase.end = collector, list(check_steps), list(holdout_losses), end
+        phase.collector = collector
         return phase

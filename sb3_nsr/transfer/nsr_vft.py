@@ -11,6 +11,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 
+from sb3_nsr.common.delegated import Delegated, adopt_flat_attributes
 from sb3_nsr.common.policies import TeamQPolicy
 from sb3_nsr.common.ranges import check_ranges
 from sb3_nsr.common.value_decomposition import LOSSES
@@ -22,21 +23,16 @@ from sb3_nsr.transfer.handover import (
     AUTO,
     CRITIC,
     ExpertValueDistillation,
+    Handover,
     TeamCritic,
-    check_handover,
-    large_margin_loss,
-    q_filter,
-    runs_alone,
-    tau_now,
 )
-from sb3_nsr.transfer.nsr import TARGETS, NSRModel, two_class_threshold
+from sb3_nsr.transfer.nsr import TARGETS, NSRModel
 from sb3_nsr.transfer.nsr_phase import NSRPhase
 from sb3_nsr.transfer.routed import RoutedTeam
 from sb3_nsr.vdn import VDN
 from sb3_nsr.vdn.policies import VDNPolicy
 from wrappers import info_keys as keys
 from wrappers.info_keys import EXPERTS, ROUTE, RULES, TEAM
-from wrappers.nsr_router import routing_statistic
 
 #: How the TD target values the next state (``nsr_bootstrap``).
 BOOTSTRAPS = ("greedy", "executed")
@@ -68,13 +64,12 @@ class NSRValueTransfer(RoutedTeam):
 
     Constructor arguments are VDN's and QMIX's (DQN's order, see
     :class:`sb3_nsr.common.value_decomposition.ValueDecomposition`; ``tau`` is SB3's soft-update coefficient
-    there), with NSR-VFT's after ``loss``:
+    there), with NSR-VFT's after ``loss``. Those of how the team takes states over are the fields of its
+    :class:`sb3_nsr.transfer.handover.Handover`, documented in full there (``model.nsr_tau`` is
+    ``model.handover.tau``):
 
-    :param nsr_tau: the paper's similarity threshold tau: the experts act where ``D <= nsr_tau``; a number, or a
-        schedule as SB3 takes one (a function of the remaining progress, from 1 to 0; the zoo's ``lin_<x>``),
-        read at every env step (``current_nsr_tau``, logged as ``nsr/tau``), or ``"auto"``: at the end of the NSR
-        phase, the split of D on the phase's own states into two classes on a log scale
-        (:func:`sb3_nsr.transfer.nsr.two_class_threshold`), kept in ``auto_nsr_tau`` and saved with the model
+    :param nsr_tau: the paper's similarity threshold tau (the experts act where ``D <= nsr_tau``): a number, a
+        schedule or ``"auto"``
     :param n_step: N, the window of the N-step returns
     :param delta: probability that an agent follows its expert during the NSR phase
     :param nsr_steps: env steps of the NSR phase (with ``nsr_patience``, the most it may take)
@@ -93,18 +88,9 @@ class NSRValueTransfer(RoutedTeam):
         everywhere). On the grid worlds, a map of a user's included, the greedy target learns a loop between
         routed and learned cells; on predator-prey and Pac-Man ``"executed"`` measured no better
         (``BENCHMARKS.md``)
-    :param imitation_coef: weight of DQfD's large-margin loss (:func:`large_margin_loss`) on the routed steps, an
-        extension: the team learns to choose its experts' actions where they acted, so that when tau hands a state
-        to the team (a decaying ``nsr_tau`` schedule), or the team is deployed without its experts, its greedy
-        action there is the expert's (without it the team alone solved none of the grid maps measured,
-        ``BENCHMARKS.md``); 0 is the paper's NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to 0, so
-        that the TD loss alone decides the team's actions by the end, also in the states the experts acted in).
-        Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
+    :param imitation_coef: weight of DQfD's margin on the routed steps (an extension; 0 is the paper's)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
-    :param imitation_q_filter: apply the margin only where the team's own critic (the target network) values the
-        expert's action at least as high as every other (:func:`q_filter`, Nair et al. 2018), an extension: the
-        team takes a state over, as far as the margin goes, once its own values say another action does better
-        there, so that the margin cannot hold it at its experts' level where they are wrong
+    :param imitation_q_filter: the margin only where the team's own critic agrees with the expert (Nair et al. 2018)
     :param nsr_patience: the NSR phase ends once it has learned enough (an extension, measured on the grid
         worlds in ``BENCHMARKS.md``; ``None`` for the paper's fixed phase of ``nsr_steps``): every
         ``nsr_check_freq`` env steps the NSR networks are fitted further (``nsr_kwargs``' fit, on from the last
@@ -113,33 +99,33 @@ class NSRValueTransfer(RoutedTeam):
         the phase ends (``nsr_phase_end``, logged as ``nsr/phase_steps``) and the networks get their final fit
         on every episode (:class:`sb3_nsr.transfer.nsr_phase.NSRPhase`)
     :param nsr_check_freq: env steps between those checks
-    :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau is set so that this fraction of the NSR phase's
-        states would be routed (a quantile of the routing rule's D there) instead of by the two-class split: a
-        number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau that fits any
-        task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first sixth of
-        training and then hands them over linearly
-    :param nsr_team_fraction: the fraction of the training episodes after the NSR phase that run without the
-        router, an extension: there the team acts, and explores, as its plain learner does, beside the routed
-        episodes, so that it learns the values of its own actions in the states the experts take over elsewhere;
-        0 (the paper's) routes every episode. Episodes are handed out by :func:`runs_alone`, so with ``n_envs``
-        a multiple of ``1 / nsr_team_fraction`` the same envs always run alone (0.5 of 4 envs: envs 1 and 3),
-        and with one env its episodes alternate. The routed fraction counts their steps as the team's
-    :param nsr_handover: ``"tau"`` (the paper's: the experts act wherever ``D <= nsr_tau``) or ``"critic"`` (an
-        extension, :mod:`sb3_nsr.transfer.handover`): besides ``D <= nsr_tau``, the team's own critic (its target
-        network, given to the routers at every target update) must agree with the expert there, so that the team
-        takes a state over, agent by agent, once its values say another action does better; meant with
-        ``nsr_distil_steps``, without which the untrained critic disagrees nearly everywhere and nothing is routed
-        at first
-    :param nsr_distil_steps: at the NSR phase's end, this many gradient steps fit the team's agent networks to the
-        experts' q-values of the phase's states (:class:`sb3_nsr.transfer.handover.ExpertValueDistillation`), and
-        the target network is synchronised, an extension; 0 for none
-    :param nsr_distil_target: what the team's agent networks are fitted to: ``"values"``, the experts' q-values of
-        every action, or ``"lead"``, only their greedy actions' lead by ``expert_margin`` (DQfD's margin), so that
-        the team's greedy actions are the experts' while its values stay its own
+    :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau such that this fraction of the NSR phase's states
+        is routed
+    :param nsr_team_fraction: the fraction of the episodes after the NSR phase that run without the router
+    :param nsr_handover: ``"tau"`` (the paper's) or ``"critic"`` (also the team's own critic must agree with the expert)
+    :param nsr_distil_steps: gradient steps fitting the team to its experts on the NSR phase's states at its end
+    :param nsr_distil_target: what that fit takes from the experts: ``"values"`` or ``"lead"``
     """
 
     phase_modes: ClassVar[dict[str, str]] = {"nsr": EXPERTS, "learn": ROUTE}
     nsr_model: NSRModel
+    handover: Handover
+    # SB3-style flat attributes of the parts: the handover's choices and state, the NSR phase's checks and end.
+    nsr_tau = Delegated("handover", "tau")
+    nsr_routed_fraction = Delegated("handover", "routed_fraction")
+    nsr_team_fraction = Delegated("handover", "team_fraction")
+    imitation_coef = Delegated("handover", "imitation_coef")
+    expert_margin = Delegated("handover", "expert_margin")
+    imitation_q_filter = Delegated("handover", "q_filter")
+    nsr_handover = Delegated("handover", "mode")
+    nsr_distil_steps = Delegated("handover", "distil_steps")
+    nsr_distil_target = Delegated("handover", "distil_target")
+    auto_nsr_tau = Delegated("handover", "auto_tau")
+    nsr_phase_distances = Delegated("handover", "phase_distances")
+    nsr_team_episodes = Delegated("handover", "team_episodes")
+    nsr_phase_end = Delegated("nsr_phase", "end", "With ``nsr_patience``: the env step the NSR phase ended at early.")
+    nsr_check_steps = Delegated("nsr_phase", "check_steps", "With ``nsr_patience``: the NSR phase's checks' env steps.")
+    nsr_holdout_losses = Delegated("nsr_phase", "holdout_losses", "With ``nsr_patience``: each check's held-out loss.")
 
     def __init__(
         self,
@@ -199,30 +185,18 @@ class NSRValueTransfer(RoutedTeam):
         check_ranges(n_step=n_step, delta=delta, nsr_steps=nsr_steps)
         if nsr_patience is not None:
             check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
-        check_handover(nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin, nsr_handover,
-                       nsr_distil_steps, nsr_distil_target)  # fmt: skip
-        imitates = callable(imitation_coef) or imitation_coef > 0
-        if nsr_bootstrap == "executed" or imitates:
+        #: how the team takes states over from its experts (saved with the model)
+        self.handover = Handover(nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin,
+                                 imitation_q_filter, nsr_handover, nsr_distil_steps, nsr_distil_target)  # fmt: skip
+        self.handover.check()
+        if nsr_bootstrap == "executed" or self.handover.imitates:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
             if not issubclass(replay_buffer_class, RoutedDictReplayBuffer):
                 needs = "nsr_bootstrap='executed'" if nsr_bootstrap == "executed" else "imitation_coef > 0"
                 raise ValueError(f"{needs} needs a RoutedDictReplayBuffer, got {replay_buffer_class.__name__}")
-        self.imitation_coef = imitation_coef
-        self.expert_margin = expert_margin
-        self.imitation_q_filter = imitation_q_filter
-        self.nsr_routed_fraction = nsr_routed_fraction
-        self.nsr_team_fraction = nsr_team_fraction
-        self.nsr_handover = nsr_handover
-        self.nsr_distil_steps = nsr_distil_steps
-        self.nsr_distil_target = nsr_distil_target
         #: with nsr_distil_steps: the NSR phase's states and their experts' q-values, until the phase ends
         self.nsr_distillation = ExpertValueDistillation()
-        #: with nsr_team_fraction: each training env's episodes finished since the NSR phase (saved with the model)
-        self.nsr_team_episodes: np.ndarray | None = None
-        #: with nsr_routed_fraction: the routing rule's D on the NSR phase's states, sorted (saved with the model)
-        self.nsr_phase_distances: np.ndarray | None = None
         self.nsr_bootstrap = nsr_bootstrap
-        self.nsr_tau = nsr_tau
         self.n_step = n_step
         self.delta = delta
         self.nsr_steps = nsr_steps
@@ -233,7 +207,6 @@ class NSRValueTransfer(RoutedTeam):
         self.nsr_kwargs = dict(nsr_kwargs or {})
         self.nsr_reset_options = None if nsr_reset_options is None else dict(nsr_reset_options)
         self.nsr_fitted = False
-        self.auto_nsr_tau: float | None = None  # with nsr_tau="auto": chosen at the end of the NSR phase
         # Saved with the model (unlike what _setup_model builds): a loaded model goes on counting and fitting.
         self.routed_agent_steps = 0
         self.learning_agent_steps = 0
@@ -272,12 +245,12 @@ class NSRValueTransfer(RoutedTeam):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        if "_nsr_collector" in self.__dict__:  # a model saved before the NSR phase was one object
+            self.nsr_phase = NSRPhase.restored(self.__dict__.pop("_nsr_collector"))
+        adopt_flat_attributes(self)  # a model saved before the handover was one object, or load(nsr_tau=0.5)
         team_envs = self.__dict__.pop("nsr_team_envs", None)  # a model saved before nsr_team_fraction
         if team_envs:
             self.nsr_team_fraction = team_envs / self.n_envs
-        if "_nsr_collector" in self.__dict__:  # a model saved before the NSR phase was one object
-            saved = [self.__dict__.pop(key, None) for key in ("_nsr_collector", "nsr_check_steps", "nsr_holdout_losses", "nsr_phase_end")]
-            self.nsr_phase = NSRPhase.restored(saved[0], saved[1] or [], saved[2] or [], saved[3])
         fit_keys = ("n_epochs", "batch_size", "learning_rate")
         # The NSR networks read views the way the team's agent networks read observations.
         extractor = self.policy_kwargs.get("features_extractor_class") or self.policy_class.default_features_extractor_class
@@ -299,14 +272,12 @@ class NSRValueTransfer(RoutedTeam):
         """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is; with
         ``"auto"``, the one chosen (NaN before the NSR phase has ended), or with ``nsr_routed_fraction`` the D
         under which that fraction (its schedule's value now) of the NSR phase's states lie."""
-        return tau_now(self.nsr_tau, self._current_progress_remaining, self.nsr_routed_fraction, self.nsr_phase_distances,
-                       self.auto_nsr_tau)  # fmt: skip
+        return self.handover.tau_now(self._current_progress_remaining)
 
     @property
     def current_imitation_coef(self) -> float:
         """``imitation_coef`` now: its schedule's value at the current progress, or the number it is."""
-        coef = self.imitation_coef
-        return float(coef(self._current_progress_remaining) if callable(coef) else coef)
+        return self.handover.imitation_coef_now(self._current_progress_remaining)
 
     def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True,
                      tb_log_name: str = "run", progress_bar: bool = False) -> tuple[int, Any]:  # fmt: skip
@@ -337,21 +308,6 @@ class NSRValueTransfer(RoutedTeam):
         """The env steps the NSR phase took (or takes, if it has not ended): ``nsr_steps``, or fewer with
         ``nsr_patience``."""
         return self.nsr_steps if self.nsr_phase_end is None else min(self.nsr_phase_end, self.nsr_steps)
-
-    @property
-    def nsr_phase_end(self) -> int | None:
-        """With ``nsr_patience``: the env step at which the NSR phase ended early (None: it did not)."""
-        return self.nsr_phase.end
-
-    @property
-    def nsr_check_steps(self) -> list[int]:
-        """With ``nsr_patience``: the env steps of the NSR phase's checks."""
-        return self.nsr_phase.check_steps
-
-    @property
-    def nsr_holdout_losses(self) -> list[float]:
-        """With ``nsr_patience``: the held-out loss of each check."""
-        return self.nsr_phase.holdout_losses
 
     @property
     def routed_fraction(self) -> float:
@@ -385,15 +341,13 @@ class NSRValueTransfer(RoutedTeam):
                 self.team_start_step = self.num_timesteps
         super()._enter_phase(phase)
         if phase == "learn" and self.nsr_team_fraction > 0:
-            if self.nsr_team_episodes is None or len(self.nsr_team_episodes) != self.n_envs:
-                self.nsr_team_episodes = np.zeros(self.n_envs, dtype=np.int64)
             self._env_modes = [ROUTE] * self.n_envs
             self._hand_out_episodes(range(self.n_envs))
 
     def _hand_out_episodes(self, indices: Any) -> None:
-        """Put each env of ``indices`` in the mode its next episode has (:func:`runs_alone`)."""
+        """Put each env of ``indices`` in the mode its next episode has (:meth:`Handover.team_runs_alone`)."""
         for i in indices:
-            mode = TEAM if runs_alone(int(self.nsr_team_episodes[i]) * self.n_envs + i, self.nsr_team_fraction) else ROUTE
+            mode = TEAM if self.handover.team_runs_alone(i, self.n_envs) else ROUTE
             if mode != self._env_modes[i]:
                 self.env.env_method("set_mode", mode, indices=[i])
                 self._env_modes[i] = mode
@@ -428,12 +382,8 @@ class NSRValueTransfer(RoutedTeam):
         self.logger.record("nsr/phase_steps", self.nsr_phase_steps)
         if self.nsr_tau == AUTO:
             distances = self.nsr_phase.distances(self.nsr_model, views, targets)
-            if self.nsr_routed_fraction is None:
-                self.auto_nsr_tau = two_class_threshold(distances[distances > 0].ravel())  # D of exactly 0 has no log
-            else:
-                self.nsr_phase_distances = np.sort(routing_statistic(distances, self.routing_rule))
-                self.auto_nsr_tau = self.current_nsr_tau
-            self.logger.record("nsr/auto_tau", self.auto_nsr_tau)
+            self.logger.record("nsr/auto_tau", self.handover.choose_tau(distances, self.routing_rule,
+                                                                        self._current_progress_remaining))  # fmt: skip
         self.nsr_fitted = True
         self.nsr_phase.forget_episodes()
 
@@ -460,12 +410,13 @@ class NSRValueTransfer(RoutedTeam):
         loss = LOSSES[self.loss](self.q_net.mix(chosen, observations["state"]), target)
         coef = self.current_imitation_coef
         if coef > 0:
-            routed = replay_data.routed
+            critic_values = None
             if self.imitation_q_filter:
                 with th.no_grad():
-                    routed = q_filter(self.q_net_target(observations["obs"]), replay_data.actions, routed)
-                self._filtered.append((routed.sum() / replay_data.routed.sum().clamp(min=1.0)).item())
-            margin = large_margin_loss(agent_values, replay_data.actions, routed, self.expert_margin)
+                    critic_values = self.q_net_target(observations["obs"])
+            margin, kept = self.handover.margin_loss(agent_values, replay_data.actions, replay_data.routed, critic_values)
+            if kept is not None:
+                self._filtered.append(kept)
             self._margin_losses.append(margin.item())
             loss = loss + coef * margin
         return loss
