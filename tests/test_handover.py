@@ -228,3 +228,28 @@ def test_invalid_handover_arguments():
         NSRVDN("MlpPolicy", "GridWorldMap1-v0", nsr_distil_steps=-1)
     with pytest.raises(ValueError, match="nsr_distil_target"):
         NSRVDN("MlpPolicy", "GridWorldMap1-v0", nsr_distil_target="actions")
+
+
+def test_the_handover_s_margin_with_and_without_its_q_filter_by_hand():
+    from sb3_nsr.transfer.handover import Handover
+
+    # One transition, two agents, both routed: agent 0's expert chose action 0, agent 1's action 1.
+    values = th.tensor([[[1.0, 0.5], [1.0, 0.5]]])
+    actions, routed = th.tensor([[0, 1]]), th.ones(1, 2)
+    loss, kept = Handover(expert_margin=0.8).margin_loss(values, actions, routed)
+    # Agent 0: max(1.0, 0.5 + 0.8) - 1.0 = 0.3; agent 1: max(1.0 + 0.8, 0.5) - 0.5 = 1.3; their mean 0.8.
+    assert loss.item() == pytest.approx(0.8) and kept is None
+    # The critic agrees with agent 0's expert only: the filter keeps that pair, half of them.
+    critic = th.tensor([[[2.0, 0.0], [2.0, 0.0]]])
+    loss, kept = Handover(expert_margin=0.8, q_filter=True).margin_loss(values, actions, routed, critic)
+    assert loss.item() == pytest.approx(0.3) and kept == 0.5
+
+
+def test_the_handover_chooses_tau_from_the_phase_s_distances_by_the_routed_fraction():
+    from sb3_nsr.transfer.handover import Handover
+
+    handover = Handover(tau="auto", routed_fraction=0.5)
+    distances = np.array([[4.0, 1.0], [2.0, 3.0], [0.5, 0.25], [8.0, 0.0]])  # the joint rule compares max_i D
+    assert handover.choose_tau(distances, "joint", progress_remaining=1.0) == 3.0  # two of the maxima 4, 3, 0.5, 8
+    np.testing.assert_array_equal(handover.phase_distances, [0.5, 3.0, 4.0, 8.0])
+    assert handover.tau_now(1.0) == 3.0
