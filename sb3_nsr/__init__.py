@@ -6,7 +6,7 @@ Importing the package declares the shipped team tasks and registers their Gymnas
 
 from sb3_nsr.experts import load_experts
 from sb3_nsr.qmix import QMIX
-from sb3_nsr.registration import TeamTask, register_team_task, team_task, team_tasks
+from sb3_nsr.registration import TeamTask, ViewMeasure, register_team_task, team_task, team_tasks
 from sb3_nsr.shipped_tasks import register_layout
 from sb3_nsr.transfer import DVFTQMIX, DVFTVDN, NSRQMIX, NSRVDN
 from sb3_nsr.vdn import VDN
@@ -21,6 +21,7 @@ __all__ = [
     "QMIX",
     "VDN",
     "TeamTask",
+    "ViewMeasure",
     "__version__",
     "load_experts",
     "register_layout",

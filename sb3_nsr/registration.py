@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from pettingzoo import ParallelEnv
 
 from wrappers import JointEnv, SingleAgentEnv
@@ -36,6 +37,22 @@ from wrappers import JointEnv, SingleAgentEnv
 SOLVED_MARGIN = 0.1
 #: A factory of a task: keyword arguments (those of ``gym.make``) -> a PettingZoo ``ParallelEnv``.
 TaskFactory = Callable[..., ParallelEnv]
+
+
+@dataclass(frozen=True)
+class ViewMeasure:
+    """
+    A number of an agent's local view that ``zoo.similarity`` profiles the NSR distance ``D`` by, for tasks that
+    are not grid worlds (predator-prey: the distance to the prey).
+
+    :param name: what it measures, as a table's header says it
+    :param measure: local views, (..., view) -> the number of each, (...)
+    :param bins: the edges of the profile's bins (``np.inf`` allowed)
+    """
+
+    name: str
+    measure: Callable[[np.ndarray], np.ndarray]
+    bins: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -54,6 +71,7 @@ class TeamTask:
     :param policy_metrics: per source or opponent id, extra measures of an episode (name -> rewards -> number)
     :param source_kwargs: per agent, the ``gym.make`` keyword arguments of its source task as the agent starts in
         the team task
+    :param view_measure: what ``zoo.similarity`` profiles ``D`` by on a task that is not a grid world
     """
 
     env_id: str
@@ -65,6 +83,7 @@ class TeamTask:
     scripted_policies: dict[str, Callable[[Any], int]] = field(default_factory=dict)
     policy_metrics: dict[str, dict[str, Callable[[list[float]], float]]] = field(default_factory=dict)
     source_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    view_measure: ViewMeasure | None = None
 
     @property
     def solved_threshold(self) -> float | None:
@@ -107,6 +126,7 @@ def register_team_task(
     scripted_policies: Mapping[str, Callable[[Any], int]] | None = None,
     policy_metrics: Mapping[str, Mapping[str, Callable[[list[float]], float]]] | None = None,
     source_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
+    view_measure: ViewMeasure | None = None,
 ) -> TeamTask:
     """
     Declare a team task and register its Gymnasium ids.
@@ -134,6 +154,8 @@ def register_team_task(
     :param source_kwargs: for agents of ``sources``, the ``gym.make`` keyword arguments under which their source
         task starts as the agent does in the team task (Pac-Man's ghosts: their own start), where several agents
         share a source; ``zoo.expert_quality`` plays each agent's expert so
+    :param view_measure: a number of an agent's local view by which ``zoo.similarity`` profiles the NSR distance
+        on a task that is not a grid world (:class:`ViewMeasure`; predator-prey's distance to the prey)
     :return: the declaration, as :func:`team_task` gives it back
     :raises ValueError: ``sources`` names a source id that nobody registered
     """
@@ -161,6 +183,7 @@ def register_team_task(
         dict(scripted_policies or {}),
         {policy_id: dict(metrics) for policy_id, metrics in (policy_metrics or {}).items()},
         {agent: dict(kwargs) for agent, kwargs in (source_kwargs or {}).items()},
+        view_measure,
     )
     _TEAM_TASKS[env_id] = task
     return task

@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import functools
 
+import numpy as np
+
 from sb3_nsr.envs import gridworld_v0, pacman_player, pacman_v0, predator_prey_v0, prey_escape, scripted
-from sb3_nsr.registration import TeamTask, register_team_task, team_tasks
+from sb3_nsr.registration import TeamTask, ViewMeasure, register_team_task, team_tasks
 
 #: Both robots home, no collision: +10 each.
 GRID_SOLVED_RETURN = 20.0
@@ -67,6 +69,7 @@ register_team_task(
     },
     opponents={predator_prey_v0.PREY_ENV_ID: prey_escape.PreyEscapeEnv},
     scripted_policies={"PredatorPreySingle-v0": scripted.chase_the_prey, predator_prey_v0.PREY_ENV_ID: scripted.flee_the_adversaries},
+    view_measure=ViewMeasure("distance to the prey", predator_prey_v0.prey_distance, (0.0, 0.25, 0.5, 1.0, 1.5, np.inf)),
 )
 register_team_task(
     "PacMan-v0",

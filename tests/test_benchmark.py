@@ -143,6 +143,21 @@ def test_reference_returns():
     assert team_returns("GridWorldMap1-v0", "experts", n_episodes=2).mean() < -500
 
 
+def test_play_episode_records_every_step_and_stops_where_asked():
+    import gymnasium as gym
+
+    from zoo.runs import play_episode
+
+    env, watched = gym.make("GridWorldMap1-v0"), []
+    stop = np.zeros(2, dtype=np.int64)  # both robots stay: the episode runs to its time limit, 50 steps
+    episode = play_episode(env, lambda obs: stop, seed=0, watch=lambda played: watched.append(played))
+    assert len(episode.rewards) == len(episode.infos) == 50 and episode.truncated and not episode.terminated
+    assert episode.ended and len(watched) == 51 and "local_obs" in episode.reset_info
+    assert episode.last_info is episode.infos[-1]
+    cut = play_episode(env, lambda obs: stop, seed=0, max_steps=7)
+    assert len(cut.rewards) == 7 and not cut.ended and cut.rewards == episode.rewards[:7]
+
+
 def test_unknown_experiment_is_refused(tmp_path):
     with pytest.raises(SystemExit):
         benchmark.main(["--only", "grid_map3", "--out", str(tmp_path)])

@@ -6,23 +6,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3.common.callbacks import EvalCallback, StopTrainingOnRewardThreshold
-from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
 
 import sb3_nsr  # noqa: F401
 from sb3_nsr import QMIX, VDN
-from zoo.hyperparams import shipped_arguments
+from zoo.runs import play_episode, shipped_run
 
 OPTIMAL_GRID_RETURN = 20.0  # both robots at their goals (+10 each), no collision
 # CI runs seed 0; the other seeds are the same check run by hand (``pytest -m slow``), results in BENCHMARKS.md.
 SEEDS = [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)]
-
-
-def shipped_model(algo, env_id, seed, env_kwargs=None):
-    """A model with the shipped hyperparameters of ``hyperparams/<algo>.yml``, and its step budget."""
-    settings, hyperparams = shipped_arguments(algo.__name__.lower(), algo, env_id)
-    env = make_vec_env(env_id, n_envs=settings["n_envs"], seed=seed, env_kwargs=env_kwargs)
-    return algo(settings["policy"], env, seed=seed, **hyperparams), settings["n_timesteps"]
 
 
 def greedy_episode(model, env, seed=0):
@@ -40,7 +32,8 @@ def greedy_episode(model, env, seed=0):
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("algo", [VDN, QMIX])
 def test_solves_the_doorway_grid_world(algo, seed):
-    model, budget = shipped_model(algo, "GridWorldMap1-v0", seed)
+    shipped = shipped_run(algo.__name__.lower(), "GridWorldMap1-v0", seed)
+    model, budget = shipped.model, shipped.n_timesteps
     solved = StopTrainingOnRewardThreshold(reward_threshold=OPTIMAL_GRID_RETURN - 0.1)
     # The task and the greedy policy are deterministic: one evaluation episode is the whole story.
     evaluation = EvalCallback(Monitor(gym.make("GridWorldMap1-v0")), callback_on_new_best=solved,
@@ -54,16 +47,7 @@ def test_solves_the_doorway_grid_world(algo, seed):
 
 
 def team_returns(env, policy, n_episodes):
-    returns = []
-    for episode in range(n_episodes):
-        obs, _ = env.reset(seed=1_000 + episode)
-        episode_return, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
-            episode_return += reward
-            done = terminated or truncated
-        returns.append(episode_return)
-    return np.array(returns)
+    return np.array([sum(play_episode(env, policy, seed=1_000 + episode).rewards) for episode in range(n_episodes)])
 
 
 # The scripted fleeing prey this check was specified and measured with. Against the shipped DQN prey, now the
@@ -73,7 +57,8 @@ SCRIPTED_PREY = {"prey_policy": "scripted"}
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_qmix_beats_a_random_team_at_predator_prey(seed):
-    model, budget = shipped_model(QMIX, "PredatorPrey-v0", seed, env_kwargs=SCRIPTED_PREY)
+    shipped = shipped_run("qmix", "PredatorPrey-v0", seed, {"env_kwargs": SCRIPTED_PREY})
+    model, budget = shipped.model, shipped.n_timesteps
     model.learn(budget)
 
     eval_env = gym.make("PredatorPrey-v0", **SCRIPTED_PREY)

@@ -499,3 +499,11 @@ def test_prey_escape_random_chasers():
         prey_escape.PreyEscapeEnv(chaser_epsilon=1.5)
     with pytest.raises(ValueError, match="action"):
         env.step(5)
+
+
+def test_prey_distance_reads_each_adversary_s_view():
+    env = predator_prey_v0.parallel_env()
+    # Adversaries at (0.1, 0.2), (0.4, 0.3), (-0.5, -0.1); the prey at (0.1, -0.1): 0.3, 0.5 and 0.6 from it.
+    _, infos = env.reset(seed=0, options=situation([[0.1, 0.2], [0.4, 0.3], [-0.5, -0.1]], (0.1, -0.1)))
+    views = np.stack([infos[agent]["local_obs"] for agent in ADVERSARIES])
+    np.testing.assert_allclose(predator_prey_v0.prey_distance(views), [0.3, 0.5, 0.6], rtol=1e-5)

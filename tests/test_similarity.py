@@ -81,3 +81,27 @@ def test_command_writes_the_three_files(tmp_path: Path) -> None:
         assert f"wrote {tmp_path / name}" in proc.stdout
     assert "robot_1" in proc.stdout and "doorway distance" in proc.stdout
     assert "robot_1: median D" in proc.stdout and "within 2 steps of the doorway" in proc.stdout
+
+
+def test_a_task_neither_a_grid_world_nor_with_a_view_measure_is_refused(tmp_path: Path, capsys) -> None:
+    from zoo.similarity import main
+
+    assert main(["--env", "PacMan-v0", "--out", str(tmp_path)]) == 2
+    assert "view_measure" in capsys.readouterr().err and not list(tmp_path.iterdir())
+
+
+def test_a_task_s_view_measure_profiles_d(monkeypatch) -> None:
+    import dataclasses
+
+    import sb3_nsr
+    from sb3_nsr.registration import _TEAM_TASKS
+    from zoo.similarity import view_measure_profile
+
+    # Predator-prey's profile, by each adversary's own x position instead of its distance to the prey.
+    task = sb3_nsr.team_task("PredatorPrey-v0")
+    by_x = sb3_nsr.ViewMeasure("x", lambda views: views[..., 2], (-np.inf, 0.0, np.inf))
+    monkeypatch.setitem(_TEAM_TASKS, "PredatorPrey-v0", dataclasses.replace(task, view_measure=by_x))
+    rows = view_measure_profile("PredatorPrey-v0", nsr_steps=300, n_step=1, delta=0.8, target="bootstrapped", gamma=0.95, seed=0)
+    assert [row["bin"] for row in rows] == ["-inf-0", "0-inf"]
+    samples = sum(row["samples"] for row in rows)  # every adversary's view of every step of a finished episode
+    assert 0 < samples <= 3 * 300 and samples % 3 == 0 and all(row["D_mean"] >= 0 for row in rows)

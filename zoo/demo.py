@@ -23,24 +23,18 @@ from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 from sb3_nsr import team_task
 from wrappers.info_keys import TEAM
 from zoo.callbacks import RoutedEvalCallback
-from zoo.runs import shipped_run, team_returns
+from zoo.runs import play_episode, shipped_run, team_returns
 
 ENV_ID = "GridWorldMap1-v0"
 
 
-def play(model, env, seed: int = 0) -> tuple[float, int, float, list[str]]:
-    """One greedy episode on a (routed) VecEnv of one env: return, length, routed fraction, text frames."""
-    env.seed(seed)
-    obs = env.reset()
-    frames, total, routed, done = [env.env_method("render")[0]], 0.0, [], False
-    while not done:
-        action, _ = model.predict(obs, deterministic=True)
-        obs, reward, dones, infos = env.step(action)
-        total, done = total + float(reward[0]), bool(dones[0])
-        routed.append(bool(np.any(infos[0].get("routed", False))))
-        if not done:
-            frames.append(env.env_method("render")[0])
-    return total, len(routed), float(np.mean(routed)), frames
+def play(model, vec_env, seed: int = 0) -> tuple[float, int, float, list[str]]:
+    """One greedy episode on a (routed) VecEnv's one env: return, length, routed fraction, text frames."""
+    frames: list[str] = []
+    episode = play_episode(vec_env.envs[0], lambda obs: model.predict(obs, deterministic=True)[0], seed,
+                           watch=lambda env: frames.append(env.render()))  # fmt: skip
+    routed = [bool(np.any(info.get("routed", False))) for info in episode.infos]
+    return sum(episode.rewards), len(routed), float(np.mean(routed)), frames
 
 
 def main(argv: list[str] | None = None) -> None:

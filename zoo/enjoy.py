@@ -16,8 +16,9 @@ import numpy as np
 
 from sb3_nsr.envs.opponents import use_expert_dir
 from wrappers.info_keys import TEAM
-from zoo.hyperparams import UsageError
 from zoo.cli import Parser, StoreDict
+from zoo.hyperparams import UsageError
+from zoo.runs import EnvMethods, play_episode
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
 
@@ -109,26 +110,15 @@ def play(args: Any) -> list[tuple[float, int]]:
         print(f"Router: mode {mode!r}, tau {env.get_wrapper_attr('tau')}, rule {env.get_wrapper_attr('rule')!r}")
 
     print(f"Playing {path} on {args.env} for {args.n_timesteps} steps")
-    frames, episodes = [], []
-    obs, _ = env.reset(seed=args.seed)
-    episode_return, length = 0.0, 0
-    if args.gif:
-        frames.append(env.render())
-    for _ in range(args.n_timesteps):
-        action, _ = model.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, _ = env.step(action)
-        episode_return += float(reward)
-        length += 1
-        if args.gif:
-            frames.append(env.render())
-        if terminated or truncated:
-            episodes.append((episode_return, length))
-            end = "terminated" if terminated else "truncated"
-            print(f"Episode {len(episodes)}: return {episode_return:.2f}, length {length} ({end})")
-            obs, _ = env.reset()
-            episode_return, length = 0.0, 0
-            if args.gif:
-                frames.append(env.render())
+    frames, episodes, steps, seed = [], [], 0, args.seed
+    watch = (lambda played: frames.append(played.render())) if args.gif else None
+    while steps < args.n_timesteps:
+        episode = play_episode(env, lambda obs: model.predict(obs, deterministic=True)[0], seed, args.n_timesteps - steps, watch)
+        steps, seed = steps + len(episode.rewards), None  # the first episode is seeded, the next ones go on from it
+        if episode.ended:
+            episodes.append((sum(episode.rewards), len(episode.rewards)))
+            end = "terminated" if episode.terminated else "truncated"
+            print(f"Episode {len(episodes)}: return {episodes[-1][0]:.2f}, length {episodes[-1][1]} ({end})")
     env.close()
     if episodes:
         returns, lengths = np.array(episodes).T
@@ -139,16 +129,6 @@ def play(args: Any) -> list[tuple[float, int]]:
         write_gif(frames, Path(args.gif), fps=env.metadata.get("render_fps", 10))
         print(f"Wrote {len(frames)} frames to {args.gif}")
     return episodes
-
-
-class EnvMethods:
-    """A Gymnasium env seen through the one ``VecEnv`` method a model's ``configure_router`` calls."""
-
-    def __init__(self, env: Any) -> None:
-        self.env = env
-
-    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
-        return [self.env.get_wrapper_attr(method_name)(*method_args, **method_kwargs)]
 
 
 def write_gif(frames: list[np.ndarray], path: Path, fps: float) -> None:

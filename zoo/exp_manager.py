@@ -32,6 +32,7 @@ from zoo.callbacks import TEAM_ALONE, RoutedEvalCallback, TeamAloneEvalCallback,
 from zoo.hyperparams import UsageError
 from zoo.hyperparams_opt import merge
 from zoo.registry import ALGOS, AlgoEntry
+from zoo.runs import EVAL_SEED_OFFSET
 from zoo.study_storage import check_storage, describe_url, open_storage
 from zoo.user_tasks import import_task_modules
 
@@ -103,22 +104,15 @@ class ExperimentManager:
         check_env_id(self.env_id)
         if args.optimize_hyperparameters:
             check_storage(args.storage)
-        algo_class = self.entry.algo_class
-        source = str(Path(args.conf_file) if args.conf_file else hp.hyperparams_file(self.algo))
-        raw = hp.load_entry(self.algo, self.env_id, args.conf_file)
-        hp.preprocess(raw, algo_class, self.algo, source)
-        params = args.hyperparams or {}
-        hp.preprocess(params, algo_class, self.algo, "-params")
-        self.saved_hyperparams = {**raw, **params}
-        self.hyperparams = hp.preprocess(self.saved_hyperparams, algo_class, self.algo, "-params")
-        self.n_envs = self.hyperparams.pop("n_envs", 1)
-        self.n_timesteps = args.n_timesteps if args.n_timesteps > 0 else self.hyperparams.pop("n_timesteps", 0)
-        self.hyperparams.pop("n_timesteps", None)
+        entry = hp.read_entry(self.algo, self.entry.algo_class, self.env_id, args.hyperparams, args.conf_file)
+        self.saved_hyperparams, self.hyperparams, self.n_envs = entry.saved, entry.arguments, entry.n_envs
+        self.n_timesteps = args.n_timesteps if args.n_timesteps > 0 else entry.n_timesteps
         self.saved_hyperparams["n_timesteps"] = self.n_timesteps  # config.yml holds what the run used
         if self.n_timesteps < 1:
+            source = args.conf_file or hp.hyperparams_file(self.algo)
             raise UsageError(f"no n_timesteps: pass -n or set n_timesteps in {source}")
-        self.env_kwargs = {**(self.hyperparams.pop("env_kwargs", None) or {}), **(args.env_kwargs or {})}
-        self.env_wrapper = self.hyperparams.pop("env_wrapper")
+        self.env_kwargs = {**entry.env_kwargs, **(args.env_kwargs or {})}
+        self.env_wrapper = entry.env_wrapper
         if args.seed < 0:
             args.seed = int(np.random.randint(2**31 - 1))
         self.seed = args.seed
@@ -203,7 +197,7 @@ class ExperimentManager:
         return make_vec_env(
             self._make_env,
             n_envs=n_envs,
-            seed=self.seed + (10_000 if eval_env else 0),
+            seed=self.seed + (EVAL_SEED_OFFSET if eval_env else 0),
             monitor_dir=None if monitor_dir is None else str(monitor_dir),
             wrapper_class=self.env_wrapper,
             env_kwargs=self.env_kwargs,

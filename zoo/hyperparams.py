@@ -13,6 +13,7 @@ import inspect
 import sys
 import typing
 from collections.abc import Callable
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from types import NoneType, UnionType
@@ -308,9 +309,6 @@ class EnvWrapper:
         return env
 
 
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "env_kwargs", "env_wrapper")
-
-
 def preprocess(hyperparams: dict[str, Any], algo_class: type, algo: str, source: str) -> dict[str, Any]:
     """
     Turn an entry (yaml values, strings included) into constructor arguments plus the zoo's keys:
@@ -342,15 +340,42 @@ def preprocess(hyperparams: dict[str, Any], algo_class: type, algo: str, source:
     return out
 
 
-def shipped_arguments(algo: str, algo_class: type, env_id: str) -> tuple[dict[str, Any], dict[str, Any]]:
+@dataclass
+class Entry:
     """
-    The entry of ``env_id`` in ``hyperparams/<algo>.yml``, for code that builds a model without the CLI
-    (the demo, the learning tests), split into the zoo's own keys (``n_envs``, ``n_timesteps``, ``policy``,
-    ``env_kwargs``, ``env_wrapper``) and the algorithm's constructor arguments.
+    A yaml entry, with ``-params`` over it, read for a model: what ``zoo.train`` and :func:`zoo.runs.shipped_run`
+    build one from.
+
+    :param saved: the entry and the params as given (``config.yml`` holds them)
+    :param arguments: the algorithm's constructor arguments, ``policy`` included
+    :param n_envs: the training envs
+    :param n_timesteps: the budget (0: none given)
+    :param env_kwargs: the env's keyword arguments
+    :param env_wrapper: what wraps each env
     """
-    arguments = preprocess(load_entry(algo, env_id), algo_class, algo, f"hyperparams/{algo}.yml")
-    zoo_keys = {key: arguments.pop(key) for key in ZOO_KEYS if key in arguments}
-    return zoo_keys, arguments
+
+    saved: dict[str, Any]
+    arguments: dict[str, Any]
+    n_envs: int
+    n_timesteps: int
+    env_kwargs: dict[str, Any]
+    env_wrapper: EnvWrapper
+
+
+def read_entry(algo: str, algo_class: type, env_id: str, params: dict[str, Any] | None = None,
+               conf_file: str | None = None) -> Entry:  # fmt: skip
+    """
+    ``env_id``'s entry of ``hyperparams/<algo>.yml`` (or of ``conf_file``) with ``params`` over it, each checked
+    on its own first, so that an error names where the bad key came from.
+    """
+    raw = load_entry(algo, env_id, conf_file)
+    preprocess(raw, algo_class, algo, str(Path(conf_file) if conf_file else hyperparams_file(algo)))
+    params = dict(params or {})
+    preprocess(params, algo_class, algo, "-params")
+    saved = {**raw, **params}
+    arguments = preprocess(saved, algo_class, algo, "-params")
+    return Entry(saved, arguments, n_envs=arguments.pop("n_envs", 1), n_timesteps=arguments.pop("n_timesteps", 0),
+                 env_kwargs=arguments.pop("env_kwargs", None) or {}, env_wrapper=arguments.pop("env_wrapper"))  # fmt: skip
 
 
 def yaml_ready(value: Any) -> Any:

@@ -15,7 +15,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv
 
-from zoo.hyperparams import preprocess, shipped_arguments
+from zoo.hyperparams import read_entry
 from zoo.registry import ALGOS
 
 Job = TypeVar("Job")
@@ -51,27 +51,22 @@ def shipped_run(algo: str, env_id: str, seed: int, overrides: dict[str, Any] | N
 
     :param overrides: constructor arguments to replace; keys the algorithm does not take are left out, so one
         set of overrides can serve several algorithms (``nsr_steps`` means nothing to VDN); ``n_timesteps``
-        replaces the budget, ``env_wrapper`` the entry's wrapper
+        replaces the budget, ``env_wrapper`` and ``env_kwargs`` the entry's
     """
     algo_class = ALGOS[algo].algo_class
-    settings, hyperparams = shipped_arguments(algo, algo_class, env_id)
     overrides = dict(overrides or {})
-    n_timesteps = int(overrides.pop("n_timesteps", settings["n_timesteps"]))
+    n_timesteps = overrides.pop("n_timesteps", None)
     accepted = inspect.signature(algo_class).parameters
-    # Read as -params are (``lin_<x>`` a schedule, numbers from strings), and checked against the constructor.
-    taken = preprocess({key: value for key, value in overrides.items() if key in accepted or key == "env_wrapper"},
-                       algo_class, algo, "overrides")  # fmt: skip
-    wrapper_override = taken.pop("env_wrapper")  # preprocess always gives one, empty where none was asked for
-    wrapper = wrapper_override if "env_wrapper" in overrides else settings.get("env_wrapper")
-    hyperparams.update(taken)
-    base_kwargs = settings.get("env_kwargs") or {}
+    entry = read_entry(algo, algo_class, env_id, {key: value for key, value in overrides.items()
+                                                  if key in accepted or key in ("env_wrapper", "env_kwargs")})  # fmt: skip
+    n_timesteps = int(entry.n_timesteps if n_timesteps is None else n_timesteps)
 
     def make_env(n_envs: int, env_seed: int, **env_kwargs: Any) -> VecEnv:
-        return make_vec_env(env_id, n_envs=n_envs, seed=env_seed, wrapper_class=wrapper,
-                            env_kwargs={**base_kwargs, **env_kwargs})  # fmt: skip
+        return make_vec_env(env_id, n_envs=n_envs, seed=env_seed, wrapper_class=entry.env_wrapper,
+                            env_kwargs={**entry.env_kwargs, **env_kwargs})  # fmt: skip
 
-    n_envs = settings["n_envs"]
-    model = algo_class(settings["policy"], make_env(n_envs, seed), seed=seed, **hyperparams)
+    n_envs = entry.n_envs
+    model = algo_class(env=make_env(n_envs, seed), seed=seed, **entry.arguments)
     return ShippedRun(model, n_timesteps, n_envs, make_env)
 
 
@@ -95,22 +90,55 @@ def team_returns(env_id: str, team: str = "random", n_episodes: int = 100, actio
 
 @dataclass
 class Episode:
-    """One episode as :func:`play_episode` played it: the reward of every step, the last step's info, and whether
-    it terminated (else it was truncated)."""
+    """One episode as :func:`play_episode` played it: the reset's info, the reward and the info of every step, and
+    how it ended."""
 
+    reset_info: dict[str, Any]
     rewards: list[float]
-    last_info: dict[str, Any]
+    infos: list[dict[str, Any]]
     terminated: bool
+    truncated: bool
+
+    @property
+    def last_info(self) -> dict[str, Any]:
+        return self.infos[-1] if self.infos else {}
+
+    @property
+    def ended(self) -> bool:
+        """Whether the env ended it (not ``max_steps``)."""
+        return self.terminated or self.truncated
 
 
-def play_episode(env: gym.Env, act: Callable[[Any], Any], seed: int | None = None) -> Episode:
-    """Reset ``env`` with ``seed`` and step it with ``act(observation)`` until the episode ends."""
-    obs, info = env.reset(seed=seed)
-    rewards, terminated, truncated = [], False, False
-    while not (terminated or truncated):
+def play_episode(env: gym.Env, act: Callable[[Any], Any], seed: int | None = None, max_steps: int | None = None,
+                 watch: Callable[[gym.Env], None] | None = None) -> Episode:  # fmt: skip
+    """
+    Reset ``env`` with ``seed`` and step it with ``act(observation)`` until the episode ends, or for at most
+    ``max_steps`` steps.
+
+    :param watch: called with ``env`` after the reset and after every step (to render a frame)
+    """
+    obs, reset_info = env.reset(seed=seed)
+    rewards, infos, terminated, truncated = [], [], False, False
+    if watch is not None:
+        watch(env)
+    while not (terminated or truncated) and (max_steps is None or len(rewards) < max_steps):
         obs, reward, terminated, truncated, info = env.step(act(obs))
         rewards.append(float(reward))
-    return Episode(rewards, info, terminated)
+        infos.append(info)
+        if watch is not None:
+            watch(env)
+    return Episode(reset_info, rewards, infos, terminated, truncated)
+
+
+class EnvMethods:
+    """A Gymnasium env seen through the one ``VecEnv`` method a model's ``configure_router`` calls, so that a
+    model routes a plain env too."""
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        return [self.env.get_wrapper_attr(method_name)(*method_args, **method_kwargs)]
 
 
 def _one_torch_thread() -> None:

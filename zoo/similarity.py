@@ -30,9 +30,10 @@
 4. Printed: the files written (with ``--print-episode`` also the episode step by step), per robot the 4 cells of largest ``D`` with their BFS distance to the (nearest)
    doorway, and its median ``D`` within two steps of the doorway and elsewhere.
 
-``--env PredatorPrey-v0``: the same NSR phase (experts with probability ``--delta``), then ``D`` of every
-visited adversary view against that adversary's distance to the prey, binned; written as
-``similarity_PredatorPrey-v0.csv`` (``target,n_step,distance_bin,samples,D_mean``) and printed.
+A task that is not a grid world and declares a ``view_measure`` (:class:`sb3_nsr.ViewMeasure`;
+``PredatorPrey-v0``: each adversary's distance to the prey): the same NSR phase (experts with probability
+``--delta``), then ``D`` of every visited agent view against that measure of the view, binned; written as
+``similarity_<env>.csv`` (``target,n_step,bin,samples,D_mean``) and printed.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from sb3_nsr.transfer.nsr_phase import NSRPhase
+from zoo.runs import EnvMethods, play_episode
 from zoo.similarity_figures import plot_similarity, plot_trajectory
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
@@ -71,7 +73,7 @@ def get_parser() -> argparse.ArgumentParser:
     """:return: the parser of ``python -m zoo.similarity``."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add = parser.add_argument
-    add("--env", default=DEFAULT_ENV, help="team id: a grid world (a --layout of yours too) or PredatorPrey-v0")
+    add("--env", default=DEFAULT_ENV, help="team id: a grid world (a --layout of yours too), or a task with a view_measure (PredatorPrey-v0)")
     add("--expert-dir", default=None, help="folder of the experts (default: the shipped sb3_nsr/pretrained)")
     add("--nsr-steps", type=int, default=20_000, help="env steps of the NSR phase")
     add("--n-step", type=int, default=1, help="N of the N-step returns")
@@ -311,39 +313,32 @@ def greedy_episode(env_id: str, tau: float | None, model=None, nsr_networks=None
     :return: ``paths`` (per robot, the cells from the start to the end), ``routed`` (per robot, one bool per
         step), ``distances`` (per step, ``D`` per robot), ``team_return``
     """
-    vec_env = make_router_vec_env(env_id, seed)
-    router = _router(vec_env)
+    import gymnasium as gym
+
+    from sb3_nsr.transfer import expert_router
+
+    router = expert_router(gym.make(env_id))
+
+    def act(obs: Any) -> np.ndarray:
+        if model is not None:
+            return model.predict(obs, deterministic=True)[0]
+        return router.expert_q_values(router._local_obs).argmax(axis=1)
+
     if model is not None:
-        model.configure_router(vec_env)
+        model.configure_router(EnvMethods(router))
         if tau is not None:
-            vec_env.env_method("configure", tau=tau)
-        vec_env.env_method("set_mode", "route")
+            router.configure(tau=tau)
     else:
         router.set_nsr_networks(nsr_networks)
         router.configure(tau=1.0 if tau is None else tau, rule="joint")
-        router.set_mode("route")
-    obs = vec_env.reset()
-    local = router._local_obs  # the views the first step starts from
-    paths = [[cell] for cell in positions_of(local)]
-    routed, distances, team_return = [], [], 0.0
-    threshold = router.tau
-    while True:
-        if model is not None:
-            action, _ = model.predict(obs, deterministic=True)
-        else:
-            action = router.expert_q_values(router._local_obs).argmax(axis=1)[None]
-        obs, reward, dones, infos = vec_env.step(action)
-        info = infos[0]
-        team_return += float(reward[0])
-        distances.append(np.asarray(info["nsr_distance"]))
-        routed.append(np.asarray(info["routed"], dtype=bool))
-        for path, cell in zip(paths, positions_of(info["local_obs"])):
-            path.append(cell)
-        if dones[0]:
-            break
-    vec_env.close()
-    return {"paths": paths, "routed": np.array(routed), "distances": np.array(distances), "team_return": team_return,
-            "tau": threshold}  # fmt: skip
+    router.set_mode("route")
+    episode = play_episode(router, act, seed)
+    router.close()
+    views = [episode.reset_info["local_obs"], *(info["local_obs"] for info in episode.infos)]
+    paths = [list(cells) for cells in zip(*map(positions_of, views))]
+    return {"paths": paths, "routed": np.array([np.asarray(info["routed"], dtype=bool) for info in episode.infos]),
+            "distances": np.array([np.asarray(info["nsr_distance"]) for info in episode.infos]),
+            "team_return": sum(episode.rewards), "tau": router.tau}  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------------------ CLI
@@ -359,45 +354,46 @@ def write_similarity(model, env_id: str, out: Path) -> Path:
                            f"NSR model of {type(model).__name__}")  # fmt: skip
 
 
-# ------------------------------------------------------------------------------------------------ predator-prey
-PREY_DISTANCE_BINS = (0.0, 0.25, 0.5, 1.0, 1.5, np.inf)
-
-
-def prey_distance_profile(nsr_steps: int, n_step: int, delta: float, target: str, gamma: float, seed: int) -> list[dict]:
+# ------------------------------------------------------------------------------------------------ other tasks
+def view_measure_profile(env_id: str, nsr_steps: int, n_step: int, delta: float, target: str, gamma: float,
+                         seed: int) -> list[dict]:  # fmt: skip
     """
-    Fit the NSR model on ``PredatorPrey-v0`` under the experts, then the mean ``D`` of the visited adversary
-    views by the adversary's distance to the prey (its local view holds the prey's relative position).
+    Fit the NSR model on ``env_id`` under the experts, then the mean ``D`` of the visited agent views by the
+    number its task's :class:`sb3_nsr.ViewMeasure` gives each view (predator-prey: the distance to the prey),
+    binned.
     """
+    import sb3_nsr
     from wrappers.nsr_router import nsr_distance
 
-    vec_env = make_router_vec_env("PredatorPrey-v0", seed)
+    view_measure = sb3_nsr.team_task(env_id).view_measure
+    vec_env = make_router_vec_env(env_id, seed)
     router = _router(vec_env)
     model, phase = run_nsr_phase(vec_env, nsr_steps, n_step, delta, target, gamma, seed)
     views, _ = phase.collector.samples()
-    distances, prey_distances = [], []
+    distances, measured = [], []
     for i, network in enumerate(model.numpy_networks()):
         agent_views = views[:, i]
         distances.append(nsr_distance(network(agent_views)[:, 0], router.experts[i](agent_views).max(axis=-1)))
-        prey_distances.append(np.linalg.norm(agent_views[:, 8:10], axis=1))  # the view's prey_rel_pos
-    d, prey = np.concatenate(distances), np.concatenate(prey_distances)
+        measured.append(view_measure.measure(agent_views))
+    d, values = np.concatenate(distances), np.concatenate(measured)
     rows = []
-    for low, high in zip(PREY_DISTANCE_BINS[:-1], PREY_DISTANCE_BINS[1:]):
-        inside = (prey >= low) & (prey < high)
-        rows.append({"target": target, "n_step": n_step, "distance_bin": f"{low:g}-{high:g}",
+    for low, high in zip(view_measure.bins[:-1], view_measure.bins[1:]):
+        inside = (values >= low) & (values < high)
+        rows.append({"target": target, "n_step": n_step, "bin": f"{low:g}-{high:g}",
                      "samples": int(inside.sum()), "D_mean": float(d[inside].mean()) if inside.any() else float("nan")})  # fmt: skip
     return rows
 
 
-def main_predator_prey(args: argparse.Namespace, out: Path) -> int:
-    rows = prey_distance_profile(args.nsr_steps, args.n_step, args.delta, args.target, args.gamma, args.seed)
-    path = out / "similarity_PredatorPrey-v0.csv"
+def main_view_measure(args: argparse.Namespace, out: Path, name: str) -> int:
+    rows = view_measure_profile(args.env, args.nsr_steps, args.n_step, args.delta, args.target, args.gamma, args.seed)
+    path = out / f"similarity_{args.env}.csv"
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    print(f"{'distance to the prey':>22}  {'samples':>8}  {'mean D':>7}")
+    print(f"{name:>22}  {'samples':>8}  {'mean D':>7}")
     for row in rows:
-        print(f"{row['distance_bin']:>22}  {row['samples']:>8}  {row['D_mean']:7.3f}")
+        print(f"{row['bin']:>22}  {row['samples']:>8}  {row['D_mean']:7.3f}")
     print(f"wrote {path}")
     return 0
 
@@ -422,11 +418,13 @@ def main(argv: list[str] | None = None) -> int:
         use_expert_dir(args.expert_dir)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.env == "PredatorPrey-v0":
-        return main_predator_prey(args, out)
     if not isinstance(gym.make(args.env).unwrapped.parallel_env, GridWorldEnv):
-        print(f"error: zoo.similarity draws grid worlds and PredatorPrey-v0, not {args.env}", file=sys.stderr)
-        return 2
+        view_measure = sb3_nsr.team_task(args.env).view_measure
+        if view_measure is None:
+            print(f"error: zoo.similarity draws grid worlds, and profiles D on tasks declared with a view_measure "
+                  f"(PredatorPrey-v0); {args.env} is neither", file=sys.stderr)  # fmt: skip
+            return 2
+        return main_view_measure(args, out, view_measure.name)
     model = None
     if args.trained_agent:
         model = load_trained_agent(args.trained_agent)

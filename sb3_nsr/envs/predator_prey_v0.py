@@ -124,6 +124,12 @@ _OBS_BOUND = 1e4
 _PREY_SEES = 3
 
 
+def prey_distance(local_views: np.ndarray) -> np.ndarray:
+    """Each adversary's distance to the prey, from its local views (..., view length): the norm of the view's
+    ``prey_rel_pos``, the pair before ``prey_vel``."""
+    return np.linalg.norm(local_views[..., -4:-2], axis=-1)
+
+
 def scripted_prey_action(prey_pos: np.ndarray, adversary_pos: np.ndarray) -> int:
     """
     The scripted prey's action: flee the adversaries, keep off the border.
