@@ -41,13 +41,14 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from torch.utils.flop_counter import FlopCounterMode
 
-from sb3_nsr import QMIX, VDN
+from sb3_nsr import QMIX, VDN, team_task
 from zoo.benchmark import PAPER_NSR_VFT
 from measure.throughput_probe import timed
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = ROOT / "measure" / "throughput_probe.py"
-PAIRS = {"GridWorldMap1-v0": "GridWorldMap1Robot1-v0", "PredatorPrey-v0": "PredatorPreySingle-v0"}
+#: The team tasks timed, each beside DQN on its first agent's source task.
+TEAM_IDS = ("GridWorldMap1-v0", "PredatorPrey-v0")
 #: ``-params`` that give this checkout's NSR learners the entries of ff6a7fd: the paper's fixed NSR phase, no margin.
 PAPER_NSR_PARAMS = [f"{key}:{value}" for key, value in PAPER_NSR_VFT.items()]
 #: What is compared against the baseline: a label, the probe's arguments (both sides), the ``-params`` of this
@@ -145,7 +146,8 @@ def compare_with_dqn(n_steps: int, n_rounds: int) -> None:
     print("|---|---:|---:|---:|---:|---:|")
     # The team policies default to Adam's fused kernel; DQN gets the same optimizer for a fair comparison.
     dqn_kwargs = {**common, "policy_kwargs": {**common["policy_kwargs"], "optimizer_kwargs": {"fused": True}}}
-    for team_id, source_id in PAIRS.items():
+    for team_id in TEAM_IDS:
+        source_id = next(iter(team_task(team_id).sources.values()))
         rates = defaultdict(list)
         for _ in range(n_rounds):
             rates["VDN"].append(train_and_time(VDN, team_id, n_steps, **common)[0])

@@ -107,6 +107,19 @@ def _router(vec_env):
     return unwrap_wrapper(vec_env.envs[0], NSRRouter)
 
 
+def draws_cells(env_id: str) -> bool:
+    """Whether ``env_id`` is a grid world, whose D this tool draws per cell (any layout: a user's too)."""
+    import gymnasium as gym
+
+    from sb3_nsr.envs.gridworld_v0 import GridWorldEnv
+
+    env = gym.make(env_id)
+    try:
+        return isinstance(env.unwrapped.parallel_env, GridWorldEnv)
+    finally:
+        env.close()
+
+
 def grid_of(vec_env):
     """The grid world (``GridWorldEnv``) behind the team env."""
     return vec_env.envs[0].unwrapped.parallel_env
@@ -400,10 +413,7 @@ def main_view_measure(args: argparse.Namespace, out: Path, name: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m zoo.similarity``: write the heatmap, the CSV and the episode figure; print the top cells."""
-    import gymnasium as gym
-
     import sb3_nsr
-    from sb3_nsr.envs.gridworld_v0 import GridWorldEnv
     from sb3_nsr.envs.opponents import use_expert_dir
     from zoo.hyperparams import UsageError
 
@@ -418,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
         use_expert_dir(args.expert_dir)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if not isinstance(gym.make(args.env).unwrapped.parallel_env, GridWorldEnv):
+    if not draws_cells(args.env):
         view_measure = sb3_nsr.team_task(args.env).view_measure
         if view_measure is None:
             print(f"error: zoo.similarity draws grid worlds, and profiles D on tasks declared with a view_measure "

@@ -64,8 +64,8 @@ def run_job(job: Job) -> dict[str, Any]:
         "routed_fraction": getattr(model, "routed_fraction", None), "last_return": evaluation.last_mean_reward,
         "nsr_phase_steps": getattr(model, "nsr_phase_steps", None),
     }  # fmt: skip
-    if job.seed == 0 and job.env_id.startswith("GridWorld") and job.label == "nsr_qmix":
-        model.save(run_dir / "model.zip")  # the similarity and trajectory figures read it
+    if job.seed == 0 and job.label == "nsr_qmix":
+        model.save(run_dir / "model.zip")  # the report's similarity and trajectory figures read the grid worlds'
     (run_dir / "result.json").write_text(json.dumps(result, indent=1) + "\n")
     return result
 

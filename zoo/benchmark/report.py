@@ -362,14 +362,15 @@ def plot_experiment(
     return path
 
 
-def similarity_figures(out: Path) -> list[str]:
+def similarity_figures(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
     """Figures 5 and 6(b): D per cell and the greedy routed episode of each grid world's seed-0 NSR-QMIX."""
-    from zoo.similarity import main as similarity
+    from zoo.similarity import draws_cells, main as similarity
 
     lines = []
-    for experiment, env_id in (("grid_map1", "GridWorldMap1-v0"), ("grid_map2", "GridWorldMap2-v0")):
-        model = out / "runs" / experiment / "nsr_qmix" / "seed_0" / "model.zip"
-        if model.is_file():
+    for experiment in experiments:
+        model = out / "runs" / experiment.name / "nsr_qmix" / "seed_0" / "model.zip"
+        if model.is_file() and draws_cells(experiment.env_id):
+            env_id = experiment.env_id
             similarity(["--env", env_id, "--trained-agent", str(model), "--out", str(out / "figures")])
             lines.append(f"![D per cell, {env_id}](figures/similarity_{env_id}.png)")
             lines.append(f"![trained NSR-QMIX episode, {env_id}](figures/trajectory_{env_id}.png)")
@@ -433,7 +434,7 @@ def report(suite: str, experiments: tuple[Experiment, ...], out: Path, threshold
         rerun = rerun_table(curves, reference, threshold_from)
         lines += ["", *rerun] if rerun else []
         lines += ["", f"![{experiment.figure}](figures/{figure.name})", ""]
-    if similarity := similarity_figures(out):
+    if similarity := similarity_figures(out, experiments):
         lines += ["## Figures 5 and 6(b): similarity and a trained team's routed episode", "", *similarity]
     lines += ["", "## Time", ""] + time_table(out, experiments)
     path = out / "report.md"
