@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ast
+import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -37,10 +39,58 @@ def within(name: str, package: str) -> bool:
     return name == package or name.startswith(package + ".")
 
 
+#: Third-party packages imported before ours, once: they hold no module of this project, so a module of ours that
+#: needs another of ours still has to import it, and they take most of each interpreter's start (torch alone ~1 s).
+PRELOADED = ("numpy", "torch", "gymnasium", "pettingzoo", "stable_baselines3")
+#: In a fresh interpreter: the third-party packages, then each module of ours in a child forked from it (so that
+#: no module sees another of ours imported); prints {module: traceback} of those that failed.
+IMPORT_EACH_ALONE = """
+import importlib, json, os, sys, traceback
+for package in sys.argv[1].split(","):
+    importlib.import_module(package)
+failures = {}
+for module in sys.argv[2:]:
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read)
+        try:
+            importlib.import_module(module)
+            message = b""
+        except BaseException:
+            message = traceback.format_exc().encode()
+        os.write(write, message)
+        os._exit(1 if message else 0)
+    os.close(write)
+    with os.fdopen(read, "rb") as pipe:
+        message = pipe.read().decode()
+    if os.waitpid(pid, 0)[1]:
+        failures[module] = message or "the import exited the child"
+print(json.dumps(failures))
+"""
+
+
+@pytest.fixture(scope="module")
+def import_failures() -> dict[str, str]:
+    command = [sys.executable, "-c", IMPORT_EACH_ALONE, ",".join(PRELOADED), *MODULES]
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True)
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.parametrize("module", MODULES)
-def test_module_imports_alone_in_a_fresh_interpreter(module):
-    result = subprocess.run([sys.executable, "-c", f"import {module}"], cwd=ROOT, capture_output=True, text=True)
-    assert result.returncode == 0, result.stderr
+def test_module_imports_alone_in_a_fresh_interpreter(module, import_failures):
+    assert module not in import_failures, import_failures.get(module)
+
+
+def test_a_module_that_needs_another_of_ours_unimported_fails_alone(tmp_path):
+    # What the test above catches: a module that reads one of ours without importing it (here sb3_nsr.vdn, which
+    # the package's __init__ would import first, but this check imports only third-party packages first).
+    (tmp_path / "needs_vdn.py").write_text("import sys\nsys.modules['sb3_nsr.vdn'].VDN\n")
+    command = [sys.executable, "-c", IMPORT_EACH_ALONE, ",".join(PRELOADED), "needs_vdn", "sb3_nsr.vdn"]
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{ROOT}"}
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True, env=env)
+    failures = json.loads(result.stdout.strip().splitlines()[-1])
+    assert list(failures) == ["needs_vdn"] and "KeyError" in failures["needs_vdn"]
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "sb3_nsr" / "envs").glob("*.py")), ids=lambda p: p.name)
