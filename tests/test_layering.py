@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from zoo.runs import PRELOADED
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("sb3_nsr", "wrappers", "zoo", "measure")
 
@@ -39,9 +41,9 @@ def within(name: str, package: str) -> bool:
     return name == package or name.startswith(package + ".")
 
 
-#: Third-party packages imported before ours, once: they hold no module of this project, so a module of ours that
-#: needs another of ours still has to import it, and they take most of each interpreter's start (torch alone ~1 s).
-PRELOADED = ("numpy", "torch", "gymnasium", "pettingzoo", "stable_baselines3")
+# PRELOADED: the third-party packages imported before ours, once, as the benchmark's job processes start with
+# them. They hold no module of this project, so a module of ours that needs another of ours still has to import it,
+# and they take most of each interpreter's start (torch alone ~1 s).
 #: In a fresh interpreter: the third-party packages, then each module of ours in a child forked from it (so that
 #: no module sees another of ours imported); prints {module: traceback} of those that failed.
 IMPORT_EACH_ALONE = """

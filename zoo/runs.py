@@ -141,6 +141,10 @@ class EnvMethods:
         return [self.env.get_wrapper_attr(method_name)(*method_args, **method_kwargs)]
 
 
+#: What the job processes of :func:`in_fresh_processes` start with: the third-party packages every job imports.
+PRELOADED = ("numpy", "torch", "gymnasium", "pettingzoo", "stable_baselines3")
+
+
 def _one_torch_thread() -> None:
     import torch as th
 
@@ -149,11 +153,16 @@ def _one_torch_thread() -> None:
 
 def in_fresh_processes(function: Callable[[Job], Result], jobs: Iterable[Job], workers: int) -> Iterator[Result]:
     """
-    ``function`` of every job, ``workers`` at a time, each in a fresh interpreter of one torch thread (a spawned
-    process per job: no run inherits another's state); results as the jobs end, in any order.
+    ``function`` of every job, ``workers`` at a time, each in a fresh process of one torch thread (a process per
+    job: no run inherits another's state); results as the jobs end, in any order.
+
+    Each process is forked from a server that has imported only third-party packages (:data:`PRELOADED`), not a
+    module of this project nor anything a job did: a job starts as in a fresh interpreter, less the second or two
+    of importing torch.
 
     :param function: a module-level function (it is pickled to the workers)
     """
-    context = multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(PRELOADED))
     with context.Pool(workers, initializer=_one_torch_thread, maxtasksperchild=1) as pool:
         yield from pool.imap_unordered(function, jobs)
