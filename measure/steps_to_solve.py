@@ -40,7 +40,7 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
     """
     One learning run until solved or out of budget; returns its CSV row.
 
-    :param task_modules: the ``--gym-packages`` and ``--layout`` to import first (a spawned worker knows no id)
+    :param task_modules: the ``--gym-packages`` and ``--layout`` to import first (a fresh worker process knows no id)
     :param team_alone: evaluate an NSR learner's team without its router (others are their team already)
     """
     import torch as th
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     if args.expert_dir:
-        use_expert_dir(args.expert_dir)  # the spawned workers inherit the environment
+        use_expert_dir(args.expert_dir)  # the worker processes inherit the environment
 
     out = args.out or Path("benchmarks") / f"steps_to_solve_{args.env}"
     csv_path, png_path = Path(f"{out}.csv"), Path(f"{out}.png")

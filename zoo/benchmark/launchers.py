@@ -29,7 +29,7 @@ class Job:
     overrides: dict[str, Any]
     n_eval_episodes: int
     run_dir: str
-    #: ``--gym-packages`` and ``--layout``, imported first by the spawned worker
+    #: ``--gym-packages`` and ``--layout``, imported first by the job's fresh process
     task_modules: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
 
 
