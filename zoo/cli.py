@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from typing import Any, NoReturn
-
-from zoo.hyperparams import parse_cli_value
 
 
 class Parser(argparse.ArgumentParser):
@@ -21,6 +20,8 @@ class StoreDict(argparse.Action):
     """``k:v k2:v2`` -> ``{k: v, k2: v2}``; values read as Python literals where they are, as text otherwise."""
 
     def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option_string: str | None = None) -> None:
+        from zoo.hyperparams import parse_cli_value  # torch and SB3: not for a command that only reads k:v
+
         out = {}
         for item in values:
             key, sep, value = item.partition(":")
@@ -28,3 +29,15 @@ class StoreDict(argparse.Action):
                 parser.error(f"argument {option_string}: expected key:value, got {item!r}")
             out[key] = parse_cli_value(value)
         setattr(namespace, self.dest, out)
+
+
+def exit_status(command: Callable[[], Any], *errors: type[Exception]) -> int:
+    """A command's exit status: 0 once ``command()`` returns, 2 with its one-line ``error: ...`` if it raises one
+    of ``errors`` (what the user gave is wrong, ``zoo.hyperparams.UsageError`` for one; anything else is a bug, and
+    its traceback is shown)."""
+    try:
+        command()
+    except errors as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0

@@ -16,7 +16,7 @@ import numpy as np
 
 from sb3_nsr.envs.opponents import use_expert_dir
 from wrappers.info_keys import TEAM
-from zoo.cli import Parser, StoreDict
+from zoo.cli import Parser, StoreDict, exit_status
 from zoo.hyperparams import UsageError
 from zoo.runs import EnvMethods, play_episode
 from zoo.user_tasks import add_task_arguments, import_task_modules
@@ -146,12 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     th.set_num_threads(1)
     if args.expert_dir:
         use_expert_dir(args.expert_dir)
-    try:
-        play(args)
-    except UsageError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return exit_status(lambda: play(args), UsageError)
 
 
 if __name__ == "__main__":

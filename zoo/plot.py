@@ -27,6 +27,7 @@ from typing import NoReturn
 
 import numpy as np
 
+from zoo.cli import exit_status
 from zoo.curves import CurveError, align, draw_mean_std, read_evaluations
 
 Y_LABEL = "average team return per episode"
@@ -147,18 +148,18 @@ def table(curves: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]) -> str:
 def main(argv: list[str] | None = None) -> int:
     """``python -m zoo.plot``: print the table and the path written; 2 on bad input."""
     args = get_parser().parse_args(argv)
-    try:
-        if args.labels is not None and len(args.labels) != len(args.algos):
-            raise PlotError(f"--labels has {len(args.labels)} names for {len(args.algos)} algos")
-        curves = {env: {algo: load_curves(args.log_folder, algo, env, args.max_timesteps) for algo in args.algos}
-                  for env in dict.fromkeys(args.envs)}  # fmt: skip
-        labels = dict(zip(args.algos, args.labels)) if args.labels else None
-        print(table(curves))
-        print(plot(curves, args.output, labels, args.title))
-    except PlotError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return exit_status(lambda: show(args), PlotError)
+
+
+def show(args: argparse.Namespace) -> None:
+    """Print the table of final returns and the path of the figure written."""
+    if args.labels is not None and len(args.labels) != len(args.algos):
+        raise PlotError(f"--labels has {len(args.labels)} names for {len(args.algos)} algos")
+    curves = {env: {algo: load_curves(args.log_folder, algo, env, args.max_timesteps) for algo in args.algos}
+              for env in dict.fromkeys(args.envs)}  # fmt: skip
+    labels = dict(zip(args.algos, args.labels)) if args.labels else None
+    print(table(curves))
+    print(plot(curves, args.output, labels, args.title))
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ import sys
 
 from sb3_nsr.envs.opponents import use_expert_dir
 from zoo.callbacks import OBJECTIVES
-from zoo.cli import Parser, StoreDict
+from zoo.cli import Parser, StoreDict, exit_status
 from zoo.hyperparams import UsageError
 from zoo.user_tasks import add_task_arguments, import_task_modules
 
@@ -72,28 +72,28 @@ def main(argv: list[str] | None = None) -> int:
     if args.expert_dir:
         # An environment variable reaches the tasks built in SubprocVecEnv workers too.
         use_expert_dir(args.expert_dir)
-    try:
-        for line in import_task_modules(args.gym_packages, args.layout):
-            if args.verbose > 0:
-                print(line)
-        from zoo.exp_manager import ExperimentManager
+    return exit_status(lambda: run(args), UsageError)
 
-        if args.n_evaluations < 1 or args.n_eval_envs < 1 or args.eval_episodes < 1:
-            raise UsageError("--n-evaluations, --n-eval-envs and --eval-episodes must be at least 1")
-        if args.heartbeat_interval < 0 or args.max_retry < 0:
-            raise UsageError("--heartbeat-interval and --max-retry must be at least 0")
-        if args.grace_period is not None and args.grace_period <= args.heartbeat_interval:
-            raise UsageError("--grace-period must be longer than --heartbeat-interval")
-        manager = ExperimentManager(args)
-        manager.setup()
-        if args.optimize_hyperparameters:
-            manager.optimize()
-        else:
-            manager.train()
-    except UsageError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+
+def run(args: argparse.Namespace) -> None:
+    """Import the user's tasks, check everything, then train or optimise."""
+    for line in import_task_modules(args.gym_packages, args.layout):
+        if args.verbose > 0:
+            print(line)
+    from zoo.exp_manager import ExperimentManager
+
+    if args.n_evaluations < 1 or args.n_eval_envs < 1 or args.eval_episodes < 1:
+        raise UsageError("--n-evaluations, --n-eval-envs and --eval-episodes must be at least 1")
+    if args.heartbeat_interval < 0 or args.max_retry < 0:
+        raise UsageError("--heartbeat-interval and --max-retry must be at least 0")
+    if args.grace_period is not None and args.grace_period <= args.heartbeat_interval:
+        raise UsageError("--grace-period must be longer than --heartbeat-interval")
+    manager = ExperimentManager(args)
+    manager.setup()
+    if args.optimize_hyperparameters:
+        manager.optimize()
+    else:
+        manager.train()
 
 
 if __name__ == "__main__":
