@@ -1,9 +1,13 @@
 """Training throughput of the team learners: this checkout against an older one, in the same run.
 
-    python -m measure.throughput [--baseline ff6a7fd] [--steps 20000] [--rounds 5]
-    python -m measure.throughput --dqn [--steps 20000] [--rounds 3]
+    python -m measure.throughput [--baseline ff6a7fd] [--steps 20000] [--rounds 5] [--json rounds.json]
+    python -m measure.throughput --dqn [--steps 20000] [--rounds 3] [--json rounds.json]
+    python -m measure.throughput --table rounds.json
 
-Markdown tables, one torch thread per process (the ones in ``BENCHMARKS.md``).
+Markdown tables, one torch thread per process (the ones in ``BENCHMARKS.md``). With ``--json`` every round's
+measurements go to that file too, rewritten as each row finishes, with the command and the machine; ``--table``
+prints the table of such a file again, measuring nothing, so that a table in ``BENCHMARKS.md`` is made from the
+file committed beside it (``benchmarks/throughput/``).
 
 Against ``--baseline`` (a commit, extracted with ``git archive`` into ``.throughput/<commit>/``, or any
 checkout with ``--baseline-dir``), each measurement a fresh process of ``measure/throughput_probe.py``, rounds in
@@ -28,11 +32,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
+import shlex
 import subprocess
 import sys
 import time
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -42,13 +49,15 @@ from stable_baselines3.common.env_util import make_vec_env
 from torch.utils.flop_counter import FlopCounterMode
 
 from sb3_nsr import QMIX, VDN, team_task
-from zoo.benchmark import PAPER_NSR_VFT
+from zoo.benchmark import PAPER_NSR_VFT, code_version
 from measure.throughput_probe import timed
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = ROOT / "measure" / "throughput_probe.py"
 #: The team tasks timed, each beside DQN on its first agent's source task.
 TEAM_IDS = ("GridWorldMap1-v0", "PredatorPrey-v0")
+#: The settings of that comparison, the same for the three learners.
+DQN_COMPARISON = dict(learning_starts=1_000, batch_size=32, train_freq=4, policy_kwargs=dict(net_arch=[64, 64]))
 #: ``-params`` that give this checkout's NSR learners the entries of ff6a7fd: the paper's fixed NSR phase, no margin.
 PAPER_NSR_PARAMS = [f"{key}:{value}" for key, value in PAPER_NSR_VFT.items()]
 #: What is compared against the baseline: a label, the probe's arguments (both sides), the ``-params`` of this
@@ -95,24 +104,53 @@ def median_and_range(ratios: np.ndarray) -> str:
     return f"{np.median(ratios):.2f} ({ratios.min():.2f}-{ratios.max():.2f})"
 
 
-def compare_with_baseline(baseline: Path, label: str, n_steps: int, n_rounds: int) -> None:
-    print(f"This checkout against {label}: {n_steps} env steps per measurement, {n_rounds} rounds, one torch thread, "
-          "a fresh process per measurement\n")  # fmt: skip
-    print(f"| learner and setting | measure | {label} | this checkout | speed-up: median (range) of the rounds |")
-    print("|---|---|---:|---:|---:|")
+def compare_with_baseline(baseline: Path, label: str, n_steps: int, n_rounds: int, record: Record) -> None:
+    """Every comparison's rounds, baseline and this checkout in turns, into ``record``'s rows."""
+    record.data.update(kind="baseline", baseline=label, steps=n_steps, rounds=n_rounds)
     for title, probe_args, now_params, measure in COMPARISONS:
         values: dict[str, list[float]] = defaultdict(list)
         for round_index in range(n_rounds):
             sides = [("baseline", baseline, []), ("now", ROOT, now_params)]
             for side, checkout, params in sides if round_index % 2 == 0 else sides[::-1]:
                 values[side].append(probe(checkout, probe_args, n_steps, params)[measure])
-        old, new = np.asarray(values["baseline"]), np.asarray(values["now"])
-        # Steps per second grow with speed, milliseconds per update shrink.
-        speedup = new / old if measure == "steps_per_second" else old / new
-        unit = "env steps/s" if measure == "steps_per_second" else "ms per update"
-        fmt = "{:,.0f}" if measure == "steps_per_second" else "{:.2f}"
-        print(f"| {title} | {unit} | {fmt.format(np.median(old))} | {fmt.format(np.median(new))} | {median_and_range(speedup)} |",
-              flush=True)  # fmt: skip
+        record.add_row({"title": title, "measure": measure, **values})
+
+
+def baseline_table(data: dict[str, Any]) -> str:
+    """The markdown table of :func:`compare_with_baseline`'s rounds: each side's median, and the median and range of
+    the rounds' speed-ups."""
+    label = data["baseline"]
+    lines = [f"This checkout against {label}: {data['steps']} env steps per measurement, {data['rounds']} rounds, one "
+             "torch thread, a fresh process per measurement", "",
+             f"| learner and setting | measure | {label} | this checkout | speed-up: median (range) of the rounds |",
+             "|---|---|---:|---:|---:|"]  # fmt: skip
+    for row in data["rows"]:
+        old, new = np.asarray(row["baseline"]), np.asarray(row["now"])
+        per_second = row["measure"] == "steps_per_second"
+        speedup = new / old if per_second else old / new  # steps per second grow with speed, ms per update shrink
+        unit, fmt = ("env steps/s", "{:,.0f}") if per_second else ("ms per update", "{:.2f}")
+        lines.append(f"| {row['title']} | {unit} | {fmt.format(np.median(old))} | {fmt.format(np.median(new))} | "
+                     f"{median_and_range(speedup)} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+class Record:
+    """The measurements of one command, written to ``path`` (if any) after every row, with the command and the
+    machine they came from."""
+
+    def __init__(self, path: Path | None) -> None:
+        self.path = path
+        self.data: dict[str, Any] = {
+            "command": shlex.join(["python", "-m", "measure.throughput", *sys.argv[1:]]),
+            "date": time.strftime("%Y-%m-%d %H:%M"), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+            "python": platform.python_version(), "torch": th.__version__, "code": code_version(), "rows": [],
+        }  # fmt: skip
+
+    def add_row(self, row: dict[str, Any]) -> None:
+        self.data["rows"].append(row)
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.write_text(json.dumps(self.data, indent=1) + "\n")
 
 
 # ----------------------------------------------------------------------------------------------- --dqn
@@ -137,25 +175,37 @@ def update_flops(model: BaseAlgorithm) -> int:
     return counter.get_total_flops()
 
 
-def compare_with_dqn(n_steps: int, n_rounds: int) -> None:
+def compare_with_dqn(n_steps: int, n_rounds: int, record: Record) -> None:
+    """VDN, QMIX and DQN in rounds of the three, into ``record``'s rows (one per team task)."""
     th.set_num_threads(1)
-    common = dict(learning_starts=1_000, batch_size=32, train_freq=4, policy_kwargs=dict(net_arch=[64, 64]))
-    print(f"Training throughput beside DQN, {n_steps} env steps each, {n_rounds} rounds, 1 torch thread, n_envs=1 "
-          f"(MLP 64-64, batch 32, train_freq 4, learning_starts 1000)\n")  # fmt: skip
-    print("| team task | VDN steps/s | QMIX steps/s | DQN steps/s (source task) | VDN / DQN | QMIX / DQN |")
-    print("|---|---:|---:|---:|---:|---:|")
+    record.data.update(kind="dqn", steps=n_steps, rounds=n_rounds)
     # The team policies default to Adam's fused kernel; DQN gets the same optimizer for a fair comparison.
-    dqn_kwargs = {**common, "policy_kwargs": {**common["policy_kwargs"], "optimizer_kwargs": {"fused": True}}}
+    dqn_kwargs = {**DQN_COMPARISON, "policy_kwargs": {**DQN_COMPARISON["policy_kwargs"], "optimizer_kwargs": {"fused": True}}}
     for team_id in TEAM_IDS:
         source_id = next(iter(team_task(team_id).sources.values()))
         rates = defaultdict(list)
         for _ in range(n_rounds):
-            rates["VDN"].append(train_and_time(VDN, team_id, n_steps, **common)[0])
-            rates["QMIX"].append(train_and_time(QMIX, team_id, n_steps, **common)[0])
+            rates["VDN"].append(train_and_time(VDN, team_id, n_steps, **DQN_COMPARISON)[0])
+            rates["QMIX"].append(train_and_time(QMIX, team_id, n_steps, **DQN_COMPARISON)[0])
             rates["DQN"].append(train_and_time(DQN, source_id, n_steps, **dqn_kwargs)[0])
-        vdn, qmix, dqn = (float(np.median(rates[name])) for name in ("VDN", "QMIX", "DQN"))
-        spread = {name: median_and_range(np.divide(rates[name], rates["DQN"])) for name in ("VDN", "QMIX")}
-        print(f"| `{team_id}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{source_id}`) | {spread['VDN']} | {spread['QMIX']} |")
+        record.add_row({"team_id": team_id, "source_id": source_id, **rates})
+
+
+def dqn_table(data: dict[str, Any]) -> str:
+    """The markdown table of :func:`compare_with_dqn`'s rounds: medians, and the median and range of the ratios."""
+    lines = [f"Training throughput beside DQN, {data['steps']} env steps each, {data['rounds']} rounds, 1 torch thread, "
+             "n_envs=1 (MLP 64-64, batch 32, train_freq 4, learning_starts 1000)", "",
+             "| team task | VDN steps/s | QMIX steps/s | DQN steps/s (source task) | VDN / DQN | QMIX / DQN |",
+             "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for row in data["rows"]:
+        vdn, qmix, dqn = (float(np.median(row[name])) for name in ("VDN", "QMIX", "DQN"))
+        spread = {name: median_and_range(np.divide(row[name], row["DQN"])) for name in ("VDN", "QMIX")}
+        lines.append(f"| `{row['team_id']}` | {vdn:,.0f} | {qmix:,.0f} | {dqn:,.0f} (`{row['source_id']}`) | "
+                     f"{spread['VDN']} | {spread['QMIX']} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+TABLES = {"baseline": baseline_table, "dqn": dqn_table}
 
 
 def main() -> None:
@@ -165,13 +215,21 @@ def main() -> None:
     parser.add_argument("--baseline", default="ff6a7fd", help="commit to compare with (git archive of this repository)")
     parser.add_argument("--baseline-dir", type=Path, default=None, help="a checkout to compare with, instead of --baseline")
     parser.add_argument("--dqn", action="store_true", help="measure VDN and QMIX beside SB3's DQN instead")
+    parser.add_argument("--json", type=Path, default=None, help="write every round to this file too, as it goes")
+    parser.add_argument("--table", type=Path, default=None, help="print the table of such a file; measure nothing")
     args = parser.parse_args()
-    if args.dqn:
-        compare_with_dqn(args.steps, args.rounds)
+    if args.table:
+        data = json.loads(args.table.read_text())
+        print(TABLES[data["kind"]](data))
+        print(f"\n(`{data['command']}`, {data['date']}, {data['machine']}, code {data['code']})")
         return
-    baseline = args.baseline_dir or extracted_checkout(args.baseline)
-    label = f"`{args.baseline_dir}`" if args.baseline_dir else f"commit {args.baseline}"
-    compare_with_baseline(baseline, label, args.steps, args.rounds)
+    record = Record(args.json)
+    if args.dqn:
+        compare_with_dqn(args.steps, args.rounds, record)
+    else:
+        label = f"`{args.baseline_dir}`" if args.baseline_dir else f"commit {args.baseline}"
+        compare_with_baseline(args.baseline_dir or extracted_checkout(args.baseline), label, args.steps, args.rounds, record)
+    print(TABLES[record.data["kind"]](record.data))
 
 
 if __name__ == "__main__":

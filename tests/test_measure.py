@@ -1,5 +1,6 @@
 """The measuring tools of ``measure/``: steps to solve, the update's cost, the experts' agreement."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -115,3 +116,24 @@ def test_expert_agreement_of_a_plain_learner_under_a_router_that_passes_its_acti
     # Two robots a step, fewer only once one is on its goal; about one action in five is its expert's.
     assert ((rows["own_actions"] <= 40) & (rows["own_actions"] > 0)).all() and rows["own_actions"].sum() > 600
     assert 0.05 < rows["expert_agreement"].mean() < 0.6
+
+
+def test_throughput_tables_are_made_from_the_rounds_by_hand(tmp_path, monkeypatch, capsys):
+    from measure import throughput
+
+    rows = [{"title": "QMIX", "measure": "steps_per_second", "baseline": [100, 200, 300], "now": [200, 300, 600]},
+            {"title": "updates", "measure": "update_ms", "baseline": [10, 10, 10], "now": [5, 4, 10]}]  # fmt: skip
+    record = throughput.Record(tmp_path / "rounds.json")
+    record.data.update(kind="baseline", baseline="commit abc", steps=100, rounds=3)
+    for row in rows:
+        record.add_row(row)
+    assert json.loads((tmp_path / "rounds.json").read_text())["rows"] == rows  # written as each row finishes
+    monkeypatch.setattr("sys.argv", ["throughput.py", "--table", str(tmp_path / "rounds.json")])
+    throughput.main()
+    table = capsys.readouterr().out
+    # Steps per second: medians 200 and 300, speed-ups new / old 2, 1.5, 2; ms per update: old / new 2, 2.5, 1.
+    assert "| QMIX | env steps/s | 200 | 300 | 2.00 (1.50-2.00) |" in table
+    assert "| updates | ms per update | 10.00 | 5.00 | 2.00 (1.00-2.50) |" in table
+    dqn = {"kind": "dqn", "steps": 100, "rounds": 2, "rows": [
+        {"team_id": "T-v0", "source_id": "S-v0", "VDN": [100, 300], "QMIX": [50, 50], "DQN": [100, 200]}]}  # fmt: skip
+    assert "| `T-v0` | 200 | 50 | 150 (`S-v0`) | 1.25 (1.00-1.50) | 0.38 (0.25-0.50) |" in throughput.dqn_table(dqn)
