@@ -1,5 +1,6 @@
-"""Learners built from their shipped yaml entry, without the CLI, and the process pool that trains many of them:
-for commands that run many learners."""
+"""What the commands that run learners share: a learner built from its shipped yaml entry without the CLI, the
+one episode loop (and a plain env seen as a VecEnv by a model's router), and the process pool that trains many
+learners."""
 
 from __future__ import annotations
 
