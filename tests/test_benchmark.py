@@ -280,7 +280,7 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 44 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert len(jobs) == 52 and {job.algo for job in jobs} == {"nsr_qmix"}
     paper = benchmark.PAPER_NSR_VFT
     for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):  # the critic's handover, at the entry's tau
         handover = overrides[experiment, "nsr_qmix_handover_critic_lead"]
@@ -290,6 +290,10 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
         candidate = overrides[experiment, "nsr_qmix_scale_free_q_filter"]
         assert candidate == {**paper, **benchmark.SCALE_FREE_Q_FILTER, "n_timesteps": candidate["n_timesteps"]}
     assert overrides["predator_prey", "nsr_qmix_scale_free_q_filter"]["nsr_bootstrap"] == "executed"
+    for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):  # the fenced candidate, with and without the margin
+        fenced, bare = overrides[experiment, "nsr_qmix_fence"], overrides[experiment, "nsr_qmix_fence_no_margin"]
+        assert fenced == {**paper, **benchmark.SCALE_FREE_FENCE, "n_timesteps": fenced["n_timesteps"]}
+        assert fenced["nsr_outlier_fence"] == 3.0 and not fenced["imitation_q_filter"] and bare["imitation_coef"] == 0.0
     assert overrides["grid_map2", "nsr_qmix_early"] == {**paper, "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
     assert overrides["grid_map1", "nsr_qmix_early_imitation_team_envs"] == {
@@ -354,3 +358,4 @@ def test_the_held_out_suite_runs_each_learner_as_a_user_gets_it(tmp_path):
         assert overrides[experiment, "nsr_qmix"] == overrides[experiment, "qmix"] == {"n_timesteps": 100_000}
         assert overrides[experiment, "nsr_qmix_paper"] == {**benchmark.PAPER_TAU_1, "n_timesteps": 100_000}
         assert overrides[experiment, "nsr_qmix_handover_critic_lead"] == {**benchmark.CRITIC_HANDOVER_LEAD, "n_timesteps": 100_000}
+        assert overrides[experiment, "nsr_qmix_fence"] == {**benchmark.SCALE_FREE_FENCE, "n_timesteps": 100_000}

@@ -253,3 +253,36 @@ def test_the_handover_chooses_tau_from_the_phase_s_distances_by_the_routed_fract
     assert handover.choose_tau(distances, "joint", progress_remaining=1.0) == 3.0  # two of the maxima 4, 3, 0.5, 8
     np.testing.assert_array_equal(handover.phase_distances, [0.5, 3.0, 4.0, 8.0])
     assert handover.tau_now(1.0) == 3.0
+
+
+def test_the_outlier_fence_against_hand_computed_numbers_and_any_reward_scale():
+    from sb3_nsr.transfer.handover import outlier_fence
+
+    # median 2; absolute deviations 1, 1, 0, 0, 98: their median 1; 2 + 3 * 1.4826 * 1
+    distances = np.array([1.0, 3.0, 2.0, 2.0, 100.0])
+    assert outlier_fence(distances, 3.0) == pytest.approx(6.4478)
+    assert outlier_fence(10.0 * distances, 3.0) == pytest.approx(64.478)  # no unit: D scales, so does the fence
+
+
+def test_the_fence_keeps_the_interfering_states_from_the_routed_fraction():
+    from sb3_nsr.transfer.handover import Handover
+
+    # the joint rule's maxima 1, 2, 3, 2, 100, 2: median 2, deviations' median 0.5, fence 2 + 3 * 1.4826 * 0.5
+    distances = np.array([[1.0, 0.5], [2.0, 1.0], [3.0, 0.0], [2.0, 2.0], [100.0, 1.0], [0.1, 2.0]])
+    fenced = Handover(tau="auto", outlier_fence=3.0)
+    assert fenced.choose_tau(distances, "joint", progress_remaining=1.0) == pytest.approx(4.2239)
+    both = Handover(tau="auto", routed_fraction=0.5, outlier_fence=3.0)
+    both.choose_tau(distances, "joint", progress_remaining=1.0)
+    np.testing.assert_array_equal(both.phase_distances, [1.0, 2.0, 2.0, 2.0, 3.0])  # 100 left out
+    assert both.tau_now(1.0) == 2.0  # three of the five under the fence
+    both.routed_fraction = 1.0
+    assert both.tau_now(1.0) == 3.0  # every state under the fence, and not the one above it
+
+
+def test_the_fence_needs_tau_auto():
+    from sb3_nsr.transfer.handover import Handover
+
+    with pytest.raises(ValueError, match="nsr_outlier_fence"):
+        Handover(tau=1.0, outlier_fence=3.0).check()
+    with pytest.raises(ValueError, match="nsr_outlier_fence"):
+        Handover(tau="auto", outlier_fence=0.0).check()

@@ -28,6 +28,7 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "imitation_coef": (lambda v: v >= 0, "at least 0"),
     "expert_margin": (lambda v: v > 0, "positive"),
     "nsr_routed_fraction": (lambda v: v >= 0, "at least 0 (above 1 counts as 1)"),
+    "nsr_outlier_fence": (lambda v: v > 0, "above 0 (robust standard deviations of D)"),
     "nsr_team_fraction": (lambda v: 0 <= v < 1, "in [0, 1) (some episodes stay routed)"),
     "nsr_steps": (lambda v: v >= 1, "at least 1"),
     "nsr_patience": (lambda v: v >= 1, "at least 1"),

@@ -4,7 +4,8 @@ How NSR-VFT's team takes states over from its experts: the handover choices, in 
 
 * tau (``nsr_tau``): the paper's fixed number, a schedule, or ``"auto"``: from the NSR phase's distances, by their
   two-class split or so that a routed fraction of its states (``nsr_routed_fraction``, a number or a schedule)
-  lies under it (:func:`tau_now`, :func:`routed_fraction_threshold`);
+  lies under it (:func:`tau_now`, :func:`routed_fraction_threshold`), those far above the bulk of D left out
+  (``nsr_outlier_fence``, :func:`outlier_fence`);
 * training episodes of the team's own, router off (``nsr_team_fraction``, handed out by :func:`runs_alone`);
 
 and beyond the paper's tau (all extensions):
@@ -54,6 +55,19 @@ def routed_fraction_threshold(sorted_distances: np.ndarray, fraction: float) -> 
     return float(sorted_distances[count - 1]) if count > 0 else 0.0
 
 
+def outlier_fence(distances: np.ndarray, n_deviations: float) -> float:
+    """
+    The D above which ``distances`` are outliers of their bulk: ``n_deviations`` robust standard deviations
+    (1.4826 times the median absolute deviation) above their median. Scaling every reward by ``c`` scales D, and
+    so the fence, by ``c``: it has no unit. The median and its deviation are the bulk's even where a large
+    minority of D lies far above it (the grid maps' doorway, 15-30% of the NSR phase's states), where the
+    quartiles are not; on a log scale the many D near 0 would stretch the deviation past that minority.
+    """
+    distances = np.asarray(distances, dtype=np.float64)
+    median = np.median(distances)
+    return float(median + n_deviations * 1.4826 * np.median(np.abs(distances - median)))
+
+
 def runs_alone(slot: int, fraction: float) -> bool:
     """
     Whether the team runs episode slot ``slot`` without the router (``nsr_team_fraction``). Slots are numbered
@@ -80,7 +94,8 @@ def tau_now(nsr_tau: Any, progress_remaining: float, routed_fraction: Any = None
 
 
 def check_handover(nsr_tau: Any, nsr_routed_fraction: Any, nsr_team_fraction: float, imitation_coef: Any,
-                   expert_margin: float, nsr_handover: str, nsr_distil_steps: int, nsr_distil_target: str) -> None:  # fmt: skip
+                   expert_margin: float, nsr_handover: str, nsr_distil_steps: int, nsr_distil_target: str,
+                   nsr_outlier_fence: float | None = None) -> None:  # fmt: skip
     """NSR-VFT's handover choices as :class:`sb3_nsr.transfer.NSRValueTransfer` takes them.
 
     :raises ValueError: naming the choice that is out of range, or two that do not go together
@@ -98,6 +113,10 @@ def check_handover(nsr_tau: Any, nsr_routed_fraction: Any, nsr_team_fraction: fl
             raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r} "
                              "(a fixed tau or a schedule needs nsr_routed_fraction=None)")
         check_ranges(nsr_routed_fraction=nsr_routed_fraction)
+    if nsr_outlier_fence is not None:
+        if nsr_tau != AUTO:
+            raise ValueError(f"nsr_outlier_fence sets tau from the NSR phase's D: it needs nsr_tau={AUTO!r}, got {nsr_tau!r}")
+        check_ranges(nsr_outlier_fence=nsr_outlier_fence)
 
 
 @dataclass
@@ -149,6 +168,10 @@ class Handover:
     :param distil_target: (``nsr_distil_target``) what the team's agent networks are fitted to: ``"values"``, the
         experts' q-values of every action, or ``"lead"``, only their greedy actions' lead by ``expert_margin``
         (DQfD's margin), so that the team's greedy actions are the experts' while its values stay its own
+    :param outlier_fence: (``nsr_outlier_fence``) with ``nsr_tau="auto"``, an extension: the NSR phase's states
+        whose D lies above :func:`outlier_fence` of this many robust standard deviations of D are never routed, those
+        where the experts interfere most (the grid maps' doorway, where they deadlock); tau is the fence, or with
+        ``routed_fraction`` that fraction of the states under it. ``None``: no fence
     """
 
     tau: Any = 1.0
@@ -160,6 +183,7 @@ class Handover:
     mode: str = TAU
     distil_steps: int = 0
     distil_target: str = VALUES
+    outlier_fence: float | None = None
     #: (``auto_nsr_tau``) with tau ``"auto"``: the tau chosen at the NSR phase's end
     auto_tau: float | None = None
     #: (``nsr_phase_distances``) with ``routed_fraction``: the routing rule's D on the NSR phase's states, sorted
@@ -170,7 +194,7 @@ class Handover:
     def check(self) -> None:
         """:func:`check_handover` of the choices."""
         check_handover(self.tau, self.routed_fraction, self.team_fraction, self.imitation_coef, self.expert_margin,
-                       self.mode, self.distil_steps, self.distil_target)  # fmt: skip
+                       self.mode, self.distil_steps, self.distil_target, self.outlier_fence)  # fmt: skip
 
     @property
     def imitates(self) -> bool:
@@ -190,15 +214,20 @@ class Handover:
         """
         At the NSR phase's end, with tau ``"auto"``: choose tau from D on the phase's states, (states, n_agents),
         by the two-class split of its positive values (D of exactly 0 has no log), or with ``routed_fraction``
-        from the routing rule's D there.
+        from the routing rule's D there; with ``outlier_fence``, the fence of the routing rule's D, or that
+        fraction of the states under it.
 
         :return: the tau chosen, ``auto_tau``
         """
-        if self.routed_fraction is None:
-            self.auto_tau = two_class_threshold(distances[distances > 0].ravel())
-        else:
-            self.phase_distances = np.sort(routing_statistic(distances, rule))
+        statistic = np.sort(routing_statistic(distances, rule))
+        fence = None if self.outlier_fence is None else outlier_fence(statistic, self.outlier_fence)
+        if self.routed_fraction is not None:
+            self.phase_distances = statistic if fence is None else statistic[statistic <= fence]
             self.auto_tau = self.tau_now(progress_remaining)
+        elif fence is not None:
+            self.auto_tau = fence
+        else:
+            self.auto_tau = two_class_threshold(distances[distances > 0].ravel())
         return self.auto_tau
 
     def team_runs_alone(self, env_index: int, n_envs: int) -> bool:

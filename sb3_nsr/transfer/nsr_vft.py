@@ -101,6 +101,8 @@ class NSRValueTransfer(RoutedTeam):
     :param nsr_check_freq: env steps between those checks
     :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau such that this fraction of the NSR phase's states
         is routed
+    :param nsr_outlier_fence: with ``nsr_tau="auto"``, never route the NSR phase's states whose D lies this many
+        robust standard deviations above its median
     :param nsr_team_fraction: the fraction of the episodes after the NSR phase that run without the router
     :param nsr_handover: ``"tau"`` (the paper's) or ``"critic"`` (also the team's own critic must agree with the expert)
     :param nsr_distil_steps: gradient steps fitting the team to its experts on the NSR phase's states at its end
@@ -113,6 +115,7 @@ class NSRValueTransfer(RoutedTeam):
     # SB3-style flat attributes of the parts: the handover's choices and state, the NSR phase's checks and end.
     nsr_tau = Delegated("handover", "tau")
     nsr_routed_fraction = Delegated("handover", "routed_fraction")
+    nsr_outlier_fence = Delegated("handover", "outlier_fence")
     nsr_team_fraction = Delegated("handover", "team_fraction")
     imitation_coef = Delegated("handover", "imitation_coef")
     expert_margin = Delegated("handover", "expert_margin")
@@ -164,6 +167,7 @@ class NSRValueTransfer(RoutedTeam):
         expert_margin: float = 0.8,
         imitation_q_filter: bool = False,
         nsr_routed_fraction: float | Schedule | None = None,
+        nsr_outlier_fence: float | None = None,
         nsr_team_fraction: float = 0.0,
         nsr_handover: str = "tau",
         nsr_distil_steps: int = 0,
@@ -187,7 +191,8 @@ class NSRValueTransfer(RoutedTeam):
             check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
         #: how the team takes states over from its experts (saved with the model)
         self.handover = Handover(nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin,
-                                 imitation_q_filter, nsr_handover, nsr_distil_steps, nsr_distil_target)  # fmt: skip
+                                 imitation_q_filter, nsr_handover, nsr_distil_steps, nsr_distil_target,
+                                 nsr_outlier_fence)  # fmt: skip
         self.handover.check()
         if nsr_bootstrap == "executed" or self.handover.imitates:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer

@@ -113,6 +113,15 @@ SCALE_FREE_Q_FILTER = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr
                        "imitation_coef": 1.0, "imitation_q_filter": True, "nsr_bootstrap": "executed"}  # fmt: skip
 SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for algo in ("nsr_vdn", "nsr_qmix")}
 
+#: Issue 30's candidate of one default with no parameter in reward units: SCALE_FREE_Q_FILTER's held and decaying
+#: fraction, counted among the NSR phase's states under the outlier fence of D (``nsr_outlier_fence``: those where
+#: the experts interfere most, the grid maps' doorway, are never routed), the early phase, half the training
+#: episodes the team's own, the margin (without its Q-filter), the executed bootstrap; ``_no_margin`` without the
+#: margin, which held Pac-Man's team at its experts' level.
+SCALE_FREE_FENCE = {**SCALE_FREE_Q_FILTER, "nsr_outlier_fence": 3.0, "imitation_q_filter": False}
+FENCE = {"nsr_qmix_fence": ("nsr_qmix", SCALE_FREE_FENCE),
+         "nsr_qmix_fence_no_margin": ("nsr_qmix", {**SCALE_FREE_FENCE, "imitation_coef": 0.0})}
+
 #: Issue 30's handover by the team's own critic (``nsr_handover="critic"``): the router routes only where, besides
 #: ``D <= tau``, the team's target critic agrees with the expert, and the critic starts from the experts
 #: (``nsr_distil_steps``: fitted to their q-values), with no margin, the early phase, half the training episodes the
@@ -139,14 +148,14 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
     # Read against the paper suite's folder (--threshold-from): its learners are the baselines.
     "handover": (
         Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10,
-                   {**handover_variants(7.0), **SCALE_FREE, **CRITIC_HANDOVERS}),
+                   {**handover_variants(7.0), **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE}),
         Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10,
-                   {**handover_variants(1.0), **SCALE_FREE, **CRITIC_HANDOVERS}, speed_goal=1.0),
+                   {**handover_variants(1.0), **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE}, speed_goal=1.0),
         # The grid worlds' shipped NSR learners, whose phase ends early, with their teams alone evaluated too.
         Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1,
-                   {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS}, speed_goal=3.0),
+                   {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE}, speed_goal=3.0),
         Experiment("grid_map2", "Handing control over (issue 18)", "GridWorldMap2-v0", 200_000, 1,
-                   {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS}, speed_goal=3.0),
+                   {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE}, speed_goal=3.0),
     ),
     # Issue 30's held-out tasks, never used to choose a default: a user's task, declared by a module of
     # --gym-packages, its experts in $SB3_NSR_EXPERT_DIR. Each learner as a user gets it, the yaml `default`
@@ -155,7 +164,7 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
         Experiment(name, f"Held-out: mpe2 simple_spread, {n} agents (docs/examples/spread_task.py)", env_id, 100_000, 10,
                    {"qmix": ("qmix", {}), "dvft_qmix": ("dvft_qmix", {}), "nsr_qmix": ("nsr_qmix", {}),
                     "nsr_qmix_paper": ("nsr_qmix", PAPER_TAU_1),
-                    "nsr_qmix_handover_critic_lead": ("nsr_qmix", CRITIC_HANDOVER_LEAD)}, nsr_base={})
+                    "nsr_qmix_handover_critic_lead": ("nsr_qmix", CRITIC_HANDOVER_LEAD), **FENCE}, nsr_base={})
         for name, n, env_id in (("spread", 2, "Spread-v0"), ("spread3", 3, "Spread3-v0"))
     ),
 }  # fmt: skip
