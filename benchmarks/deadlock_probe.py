@@ -41,6 +41,9 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: ``zoo.benchmark.CRITIC_HANDOVER_LEAD``).
 #: The rows of ``results_exploration_from_step_0.csv`` were measured before the team's exploration schedule began
 #: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
+#: The classes' handover defaults when the rows above were measured (before the one default of 2026-12-22): every
+#: variant starts from them, so that a row keeps its meaning; ``nsr_qmix_one_default`` is the classes' defaults now.
+DEFAULTS_AS_MEASURED = {"nsr_tau": 1.0, "nsr_routed_fraction": None, "nsr_outlier_fence": None, "nsr_team_fraction": 0.0}
 ROUTE_NOTHING = {"nsr_tau": 0.0}
 NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_default": {},
@@ -57,6 +60,7 @@ NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_handover_critic_lead": CRITIC_HANDOVER_LEAD,
     "nsr_qmix_scale_free_q_filter": {"scale_free": True},
     "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
+    "nsr_qmix_one_default": {"one_default": True},
 }
 VARIANTS = ("qmix", *NSR_VARIANTS)
 COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "routed_fraction",
@@ -115,6 +119,8 @@ def run(variant: str, seed: int, steps: int, check_every: int) -> dict:
     params = dict(NSR_VARIANTS[variant])
     if params.pop("scale_free", False):
         params = {**SCALE_FREE_Q_FILTER, **params}
+    if not params.pop("one_default", False):
+        params = {**DEFAULTS_AS_MEASURED, **params}
     params = hp.preprocess(params, NSRQMIX, "nsr_qmix", "probe")  # lin_<x> schedules, as in a yaml entry
     params.pop("env_wrapper")  # the router is built here, with the exact experts
     model = NSRQMIX("MlpPolicy", corridor_env(seed, 4, routed=True), seed=seed, **params)

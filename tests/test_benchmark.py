@@ -110,7 +110,9 @@ def test_plan_seed_by_seed_with_filters_and_overrides(tmp_path):
     experiments = benchmark.SUITES["paper"][:1]
     jobs = benchmark.plan(experiments, 2, "full", tmp_path, params={"nsr_bootstrap": "executed"}, algos=["nsr_vdn", "qmix"])
     assert [(job.label, job.seed) for job in jobs] == [("nsr_vdn", 0), ("qmix", 0), ("nsr_vdn", 1), ("qmix", 1)]
-    assert jobs[0].overrides == {**benchmark.PAPER_NSR_VFT, "nsr_bootstrap": "executed", "n_timesteps": experiments[0].n_timesteps}
+    # NSR-VDN's tau on grid map 1 when the paper suite was measured, under the paper's NSR-VFT and -params.
+    assert jobs[0].overrides == {"nsr_tau": 0.75, **benchmark.PAPER_NSR_VFT, "nsr_bootstrap": "executed",
+                                 "n_timesteps": experiments[0].n_timesteps}  # fmt: skip
     assert jobs[1].overrides == {"nsr_bootstrap": "executed", "n_timesteps": experiments[0].n_timesteps}
     assert jobs[0].run_dir == str(tmp_path / "runs" / experiments[0].name / "nsr_vdn" / "seed_0")
     tau = next(e for e in benchmark.SUITES["paper"] if e.name == "tau")
@@ -127,13 +129,16 @@ def test_the_paper_suite_runs_the_papers_nsr_vft_whatever_the_yaml_ships(tmp_pat
     experiments = tuple(e for e in benchmark.SUITES["paper"] if e.env_id == "PredatorPrey-v0")
     jobs = benchmark.plan(experiments, 1, "full", tmp_path, params={"imitation_coef": 0.5, "nsr_tau": "lin_3.0"})
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    paper = {**benchmark.PAPER_NSR_VFT, "imitation_coef": 0.5, "nsr_tau": "lin_3.0", "n_timesteps": 100_000}
+    # The greedy bootstrap: the predator-prey entries' when these rows were measured.
+    paper = {**benchmark.PAPER_NSR_VFT, "nsr_bootstrap": "greedy", "imitation_coef": 0.5, "nsr_tau": "lin_3.0",
+             "n_timesteps": 100_000}  # fmt: skip
     assert overrides["predator_prey", "nsr_qmix"] == paper
     assert overrides["tau", "nsr_vdn_tau5"] == {**paper, "nsr_tau": 5.0}
     assert overrides["predator_prey", "qmix"] == {"imitation_coef": 0.5, "nsr_tau": "lin_3.0", "n_timesteps": 100_000}
     assert benchmark.plan(experiments[:1], 1, "full", tmp_path, algos=["nsr_vdn"])[0].overrides["nsr_tau"] == 1.0
     model = shipped_run("nsr_vdn", "PredatorPrey-v0", 0, overrides["tau", "nsr_vdn_tau5"]).model
     assert model.nsr_routed_fraction is None and model.nsr_patience is None and model.nsr_team_fraction == 0.0
+    assert model.nsr_outlier_fence is None and model.nsr_bootstrap == "greedy"
 
 
 def test_reference_returns():
@@ -281,33 +286,36 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
     assert len(jobs) == 52 and {job.algo for job in jobs} == {"nsr_qmix"}
-    paper = benchmark.PAPER_NSR_VFT
+    # Each NSR run starts from the paper's NSR-VFT, on the entry as it was when the suite was measured.
+    start = {e.name: e.nsr_start("nsr_qmix") for e in benchmark.SUITES["handover"]}
+    assert start["grid_map1"] == {"nsr_tau": 1.0, **benchmark.PAPER_NSR_VFT}
+    assert start["pacman"] == {"nsr_bootstrap": "greedy", **benchmark.PAPER_NSR_VFT}
     for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):  # the critic's handover, at the entry's tau
         handover = overrides[experiment, "nsr_qmix_handover_critic_lead"]
-        assert handover == {**paper, **benchmark.CRITIC_HANDOVER_LEAD, "n_timesteps": handover["n_timesteps"]}
+        assert handover == {**start[experiment], **benchmark.CRITIC_HANDOVER_LEAD, "n_timesteps": handover["n_timesteps"]}
     # The scale-free candidate: the same keys on every task, the executed bootstrap even where the entry is greedy.
     for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):
         candidate = overrides[experiment, "nsr_qmix_scale_free_q_filter"]
-        assert candidate == {**paper, **benchmark.SCALE_FREE_Q_FILTER, "n_timesteps": candidate["n_timesteps"]}
+        assert candidate == {**start[experiment], **benchmark.SCALE_FREE_Q_FILTER, "n_timesteps": candidate["n_timesteps"]}
     assert overrides["predator_prey", "nsr_qmix_scale_free_q_filter"]["nsr_bootstrap"] == "executed"
     for experiment in ("grid_map1", "grid_map2", "predator_prey", "pacman"):  # the fenced candidate, with and without the margin
         fenced, bare = overrides[experiment, "nsr_qmix_fence"], overrides[experiment, "nsr_qmix_fence_no_margin"]
-        assert fenced == {**paper, **benchmark.SCALE_FREE_FENCE, "n_timesteps": fenced["n_timesteps"]}
+        assert fenced == {**start[experiment], **benchmark.SCALE_FREE_FENCE, "n_timesteps": fenced["n_timesteps"]}
         assert fenced["nsr_outlier_fence"] == 3.0 and not fenced["imitation_q_filter"] and bare["imitation_coef"] == 0.0
-    assert overrides["grid_map2", "nsr_qmix_early"] == {**paper, "nsr_patience": 2, "n_timesteps": 200_000}
+    assert overrides["grid_map2", "nsr_qmix_early"] == {**start["grid_map2"], "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
     assert overrides["grid_map1", "nsr_qmix_early_imitation_team_envs"] == {
-        **paper, "nsr_patience": 2, "imitation_coef": 1.0, "nsr_team_fraction": 0.5, "n_timesteps": 100_000}
-    assert overrides["predator_prey", "nsr_qmix_lin7"] == {**paper, "nsr_tau": "lin_7.0", "n_timesteps": 100_000}
-    assert overrides["predator_prey", "nsr_qmix_tau1"] == {**paper, "nsr_tau": 1.0, "n_timesteps": 100_000}
-    assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {**paper, "nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}
+        **start["grid_map1"], "nsr_patience": 2, "imitation_coef": 1.0, "nsr_team_fraction": 0.5, "n_timesteps": 100_000}
+    assert overrides["predator_prey", "nsr_qmix_lin7"] == {**start["predator_prey"], "nsr_tau": "lin_7.0", "n_timesteps": 100_000}
+    assert overrides["predator_prey", "nsr_qmix_tau1"] == {**start["predator_prey"], "nsr_tau": 1.0, "n_timesteps": 100_000}
+    assert overrides["pacman", "nsr_qmix_lin1_imitation"] == {**start["pacman"], "nsr_tau": "lin_1.0", "imitation_coef": 1.0, "n_timesteps": 100_000}
     assert overrides["pacman", "nsr_qmix_fraction_imitation"]["nsr_routed_fraction"] == "lin_0.9"
     assert overrides["pacman", "nsr_qmix_fraction_imitation_decay"]["imitation_coef"] == "lin_1.0"
     assert overrides["pacman", "nsr_qmix_fraction_imitation_decay_explore"]["exploration_fraction"] == 1.0
     assert overrides["predator_prey", "nsr_qmix_fraction_held_imitation_early"]["nsr_routed_fraction"] == "lin_1.2"
     assert overrides["predator_prey", "nsr_qmix_fraction_held_briefly_imitation_early"]["nsr_routed_fraction"] == "lin_1.1"
     assert overrides["pacman", "nsr_qmix_fraction_held_team_envs_early"] == {
-        **paper, "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_fraction": 0.5, "n_timesteps": 100_000}
+        **start["pacman"], "nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_fraction": 0.5, "n_timesteps": 100_000}
     held = overrides["pacman", "nsr_qmix_fraction_held_early"]
     assert held["nsr_routed_fraction"] == "lin_1.2" and held["imitation_coef"] == 0.0 and held["nsr_team_fraction"] == 0.0
     with_imitation = overrides["predator_prey", "nsr_qmix_fraction_held_team_envs_imitation_early"]

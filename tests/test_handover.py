@@ -279,10 +279,11 @@ def test_the_fence_keeps_the_interfering_states_from_the_routed_fraction():
     assert both.tau_now(1.0) == 3.0  # every state under the fence, and not the one above it
 
 
-def test_the_fence_needs_tau_auto():
+def test_a_fixed_tau_leaves_the_fence_and_the_fraction_unused_and_the_fence_is_positive():
     from sb3_nsr.transfer.handover import Handover
 
-    with pytest.raises(ValueError, match="nsr_outlier_fence"):
-        Handover(tau=1.0, outlier_fence=3.0).check()
-    with pytest.raises(ValueError, match="nsr_outlier_fence"):
+    fixed = Handover(tau=1.0, routed_fraction=0.5, outlier_fence=3.0)
+    fixed.check()
+    assert fixed.tau_now(1.0) == 1.0 and fixed.tau_now(0.0) == 1.0
+    with pytest.raises(ValueError, match="nsr_outlier_fence must be above 0"):
         Handover(tau="auto", outlier_fence=0.0).check()

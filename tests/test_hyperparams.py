@@ -196,16 +196,14 @@ def test_the_classes_defaults_are_the_yaml_default_entries(algo):
 
 @pytest.mark.parametrize("env_id", ["PredatorPrey-v0", "PacMan-v0"])
 @pytest.mark.parametrize("algo", ["nsr_vdn", "nsr_qmix"])
-def test_a_study_of_tau_turns_off_the_routed_fraction_of_the_entry(algo, env_id):
-    """PredatorPrey-v0's and PacMan-v0's entries set tau from a routed fraction, with training envs of the team's
-    own; a sampled tau is the paper's fixed one, so a study of tau and N on those ids builds its models instead of
-    refusing every trial."""
+def test_a_study_of_tau_routes_by_the_sampled_tau(algo, env_id):
+    """The entries set tau from the NSR phase's D (a routed fraction under the outlier fence), with training
+    episodes of the team's own; a sampled tau is the paper's fixed one, which the fraction and the fence leave
+    alone, so a study of tau and N builds its models and routes by the tau it sampled."""
     shipped = shipped_run(algo, env_id, 0)
     assert shipped.model.nsr_tau == "auto" and shipped.model.nsr_routed_fraction(0.9) == pytest.approx(1.08)
-    assert shipped.model.nsr_team_fraction == 0.5
+    assert shipped.model.nsr_outlier_fence == 3.0 and shipped.model.nsr_team_fraction == 0.5
     assert shipped.model.imitation_coef == (0.0 if env_id == "PacMan-v0" else 1.0)
-    with pytest.raises(ValueError, match="needs nsr_routed_fraction=None"):
-        shipped_run(algo, env_id, 0, {"nsr_tau": 2.0})
     sampled = ALGOS[algo].sampler(optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask())
     model = shipped_run(algo, env_id, 0, {**sampled, "buffer_size": 1_000}).model
-    assert model.nsr_tau == sampled["nsr_tau"] and model.nsr_routed_fraction is None
+    assert model.nsr_tau == sampled["nsr_tau"] and model.current_nsr_tau == sampled["nsr_tau"]

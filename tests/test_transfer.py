@@ -627,8 +627,9 @@ def test_nsr_routed_fraction_sets_tau_from_the_nsr_phase_and_follows_its_schedul
     model.save(tmp_path / "model.zip")
     loaded = NSRVDN.load(tmp_path / "model.zip", env=routed_vec_env())
     np.testing.assert_array_equal(loaded.nsr_phase_distances, distances)
-    with pytest.raises(ValueError, match="needs nsr_tau='auto'"):
-        NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_routed_fraction=0.5)
+    # A fixed tau is the paper's: the fraction and the fence, which choose an auto tau, are then not used.
+    fixed = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1.0, nsr_routed_fraction=0.5, nsr_outlier_fence=3.0)
+    assert fixed.current_nsr_tau == 1.0
 
 
 def test_runs_alone_hands_out_the_fraction_of_the_episode_slots_by_hand():

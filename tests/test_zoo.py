@@ -447,7 +447,7 @@ BAD_INPUTS = [
     # issue 19's three, through the real CLI
     (["--algo", "qmix", "--env", "GridWorldMap1-v0", "-params", "batch_size:0"], "batch_size must be at least 1, got 0"),
     (["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-params", "nsr_tau:-1"], "nsr_tau must be at least 0, got -1"),
-    (["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-params", "nsr_routed_fraction:0.5"], "it needs nsr_tau='auto'"),
+    (["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-params", "nsr_outlier_fence:0"], "nsr_outlier_fence must be above 0"),
     (["--algo", "qmix", "--env", "GridWorldMap1-v0", "-optimize", "--storage", "/nonexistent/dir/x.db"],
      "for an SQLite database pass sqlite:////nonexistent/dir/x.db"),
 ]

@@ -41,10 +41,9 @@ def sample_qmix_params(trial: optuna.Trial) -> dict[str, Any]:
 # Their phase budgets (nsr_steps, pretrain_steps) and delta / pretrain_epsilon stay as the yaml entry has them.
 def _nsr_space(trial: optuna.Trial, params: dict[str, Any]) -> dict[str, Any]:
     """NSR-VFT's own: the similarity threshold ``nsr_tau`` (the paper's tau; ``tau`` is SB3's soft-update
-    coefficient) and the window ``n_step`` of the N-step returns. A sampled tau is fixed, so an entry's routed
-    fraction (which sets tau itself) is turned off."""
+    coefficient) and the window ``n_step`` of the N-step returns. A sampled tau is fixed: an entry's routed
+    fraction and outlier fence, which choose an automatic tau, are then not used."""
     params["nsr_tau"] = trial.suggest_float("nsr_tau", 0.1, 10.0, log=True)
-    params["nsr_routed_fraction"] = None
     params["n_step"] = trial.suggest_categorical("n_step", [1, 2, 3, 5, 10])
     return params
 

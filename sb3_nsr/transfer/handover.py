@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from stable_baselines3.common.utils import LinearSchedule
+
 from sb3_nsr.common.policies import AgentQNetworks
 from sb3_nsr.common.ranges import check_ranges
 from sb3_nsr.transfer.nsr import two_class_threshold
@@ -40,6 +42,11 @@ from wrappers.nsr_router import routing_statistic
 
 #: ``nsr_tau`` chosen from the NSR phase's distances.
 AUTO = "auto"
+#: The default ``nsr_routed_fraction`` (the zoo's ``lin_1.2``): every state under the fence for the first sixth of
+#: training, where the jump start is read, then fewer, linearly, down to none at the end.
+HELD_FRACTION = LinearSchedule(1.2, 0.0, 1.0)
+#: The default ``nsr_outlier_fence``: three robust standard deviations, the usual line of an outlier.
+OUTLIER_FENCE = 3.0
 #: ``nsr_handover``: by ``tau`` alone (the paper's), or also by the team's own critic.
 TAU, CRITIC = "tau", "critic"
 HANDOVERS = (TAU, CRITIC)
@@ -109,13 +116,8 @@ def check_handover(nsr_tau: Any, nsr_routed_fraction: Any, nsr_team_fraction: fl
         raise ValueError(f"nsr_distil_target must be one of {DISTIL_TARGETS}, got {nsr_distil_target!r}")
     check_ranges(nsr_tau=nsr_tau, imitation_coef=imitation_coef, expert_margin=expert_margin, nsr_team_fraction=nsr_team_fraction)
     if nsr_routed_fraction is not None:
-        if nsr_tau != AUTO:
-            raise ValueError(f"nsr_routed_fraction sets tau itself: it needs nsr_tau={AUTO!r}, got {nsr_tau!r} "
-                             "(a fixed tau or a schedule needs nsr_routed_fraction=None)")
         check_ranges(nsr_routed_fraction=nsr_routed_fraction)
     if nsr_outlier_fence is not None:
-        if nsr_tau != AUTO:
-            raise ValueError(f"nsr_outlier_fence sets tau from the NSR phase's D: it needs nsr_tau={AUTO!r}, got {nsr_tau!r}")
         check_ranges(nsr_outlier_fence=nsr_outlier_fence)
 
 
@@ -124,15 +126,17 @@ class Handover:
     """
     NSR-VFT's handover choices and what they have chosen so far, saved with the model. Each field is a keyword
     argument of :class:`sb3_nsr.transfer.NSRValueTransfer` and an attribute of the learner, under the name in
-    brackets below (:class:`sb3_nsr.common.delegated.Delegated`).
+    brackets below (:class:`sb3_nsr.common.delegated.Delegated`). The fields' defaults are the paper's NSR-VFT,
+    which is what a model saved before a choice existed did; the learner's keyword arguments default to the
+    library's one recipe (``docs/design.md``, "One default handover").
 
     :param tau: (``nsr_tau``) the paper's similarity threshold tau: the experts act where ``D <= nsr_tau``; a
         number, or a schedule as SB3 takes one (a function of the remaining progress, from 1 to 0; the zoo's
         ``lin_<x>``), read at every env step (``current_nsr_tau``, logged as ``nsr/tau``), or ``"auto"``: at the end
         of the NSR phase, the split of D on the phase's own states into two classes on a log scale
         (:func:`sb3_nsr.transfer.nsr.two_class_threshold`), kept in ``auto_nsr_tau`` and saved with the model
-    :param routed_fraction: (``nsr_routed_fraction``) with ``nsr_tau="auto"``, tau is set so that this fraction of
-        the NSR phase's states would be routed (a quantile of the routing rule's D there) instead of by the
+    :param routed_fraction: (``nsr_routed_fraction``) with ``nsr_tau="auto"`` (a fixed tau or a schedule leaves it
+        unused), tau is set so that this fraction of the NSR phase's states would be routed (a quantile of the routing rule's D there) instead of by the
         two-class split: a number or a schedule (``lin_0.9``: from 90% of the states down to none), a scale of tau
         that fits any task. A value above 1 counts as 1, so that ``lin_1.2`` routes every such state for the first
         sixth of training and then hands them over linearly
@@ -168,7 +172,7 @@ class Handover:
     :param distil_target: (``nsr_distil_target``) what the team's agent networks are fitted to: ``"values"``, the
         experts' q-values of every action, or ``"lead"``, only their greedy actions' lead by ``expert_margin``
         (DQfD's margin), so that the team's greedy actions are the experts' while its values stay its own
-    :param outlier_fence: (``nsr_outlier_fence``) with ``nsr_tau="auto"``, an extension: the NSR phase's states
+    :param outlier_fence: (``nsr_outlier_fence``) with ``nsr_tau="auto"`` (unused otherwise), an extension: the NSR phase's states
         whose D lies above :func:`outlier_fence` of this many robust standard deviations of D are never routed, those
         where the experts interfere most (the grid maps' doorway, where they deadlock); tau is the fence, or with
         ``routed_fraction`` that fraction of the states under it. ``None``: no fence

@@ -22,6 +22,8 @@ from sb3_nsr.transfer.buffers import RoutedDictReplayBuffer
 from sb3_nsr.transfer.handover import (
     AUTO,
     CRITIC,
+    HELD_FRACTION,
+    OUTLIER_FENCE,
     ExpertValueDistillation,
     Handover,
     TeamCritic,
@@ -51,8 +53,7 @@ class NSRValueTransfer(RoutedTeam):
     2. **Routed learning** (lines 13-21): :class:`wrappers.NSRRouter` computes
        ``D(s_i) = |R(s_i) - q_i(s_i, pi_i(s_i))|``; where ``max_i D(s_i) <= nsr_tau`` (``routing_rule="joint"``) the
        experts' greedy actions are executed, elsewhere the team's. The replay buffer holds the executed actions,
-       so the team learns from the routed steps too. ``nsr/routed_fraction`` and the distribution of ``D``
-       (``nsr/distance_*``) are logged.
+       so the team learns from the routed steps too (``nsr/routed_fraction``, ``nsr/distance_*`` are logged).
 
     The NSR steps count toward ``total_timesteps``, as in the paper; the NSR model is saved with the team.
 
@@ -66,10 +67,15 @@ class NSRValueTransfer(RoutedTeam):
     :class:`sb3_nsr.common.value_decomposition.ValueDecomposition`; ``tau`` is SB3's soft-update coefficient
     there), with NSR-VFT's after ``loss``. Those of how the team takes states over are the fields of its
     :class:`sb3_nsr.transfer.handover.Handover`, documented in full there (``model.nsr_tau`` is
-    ``model.handover.tau``):
+    ``model.handover.tau``). Their defaults are one recipe with no parameter in reward units, the same on every
+    task (``docs/design.md``, "One default handover"): tau from the NSR phase's own D, every state under its
+    outlier fence routed for the first sixth of training and then fewer, down to none; half the episodes the
+    team's own; DQfD's margin on the routed steps. The paper's NSR-VFT is ``nsr_tau=1.0, imitation_coef=0.0,
+    nsr_team_fraction=0.0, nsr_patience=None, nsr_bootstrap="greedy"``.
 
     :param nsr_tau: the paper's similarity threshold tau (the experts act where ``D <= nsr_tau``): a number, a
-        schedule or ``"auto"``
+        schedule or ``"auto"`` (the default: from the NSR phase's D, by ``nsr_routed_fraction`` and
+        ``nsr_outlier_fence``)
     :param n_step: N, the window of the N-step returns
     :param delta: probability that an agent follows its expert during the NSR phase
     :param nsr_steps: env steps of the NSR phase (with ``nsr_patience``, the most it may take)
@@ -82,27 +88,22 @@ class NSRValueTransfer(RoutedTeam):
         states the experts alone would not reach; ``None`` for those the team task declares
         (:func:`sb3_nsr.register_team_task`; the grid worlds declare ``{"random_starts": True}``)
     :param nsr_bootstrap: how the TD target values the next state: ``"executed"`` (the default, an extension:
-        where the router will hand an agent to its expert, that expert's action, so the team learns the value of
-        the policy that is executed; needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default
-        then) or ``"greedy"`` (the paper's: plain VDN/QMIX learning, with the team's own greedy action
-        everywhere). On the grid worlds, a map of a user's included, the greedy target learns a loop between
-        routed and learned cells; on predator-prey and Pac-Man ``"executed"`` measured no better
-        (``BENCHMARKS.md``)
+        where the router will hand an agent to its expert, that expert's action; needs a
+        :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default then) or ``"greedy"`` (the paper's:
+        the team's own greedy action), which on the grid worlds learns a loop between routed and learned cells
     :param imitation_coef: weight of DQfD's margin on the routed steps (an extension; 0 is the paper's)
     :param expert_margin: the margin by which the expert's action must lead the others (DQfD's 0.8)
     :param imitation_q_filter: the margin only where the team's own critic agrees with the expert (Nair et al. 2018)
-    :param nsr_patience: the NSR phase ends once it has learned enough (an extension, measured on the grid
-        worlds in ``BENCHMARKS.md``; ``None`` for the paper's fixed phase of ``nsr_steps``): every
-        ``nsr_check_freq`` env steps the NSR networks are fitted further (``nsr_kwargs``' fit, on from the last
-        check) on the phase's finished episodes but every fifth, and scored on those held out
-        (``nsr/holdout_loss``); once that loss has not gone below its best for ``nsr_patience`` checks in a row,
-        the phase ends (``nsr_phase_end``, logged as ``nsr/phase_steps``) and the networks get their final fit
-        on every episode (:class:`sb3_nsr.transfer.nsr_phase.NSRPhase`)
+    :param nsr_patience: the NSR phase ends once its held-out loss has not improved for this many checks in a
+        row (an extension, :class:`sb3_nsr.transfer.nsr_phase.NSRPhase`; ``None`` for the paper's fixed phase of
+        ``nsr_steps``): every ``nsr_check_freq`` env steps the NSR networks are fitted further on the phase's
+        finished episodes but every fifth and scored on those (``nsr/holdout_loss``)
     :param nsr_check_freq: env steps between those checks
     :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau such that this fraction of the NSR phase's states
-        is routed
+        under the fence is routed: a number or a schedule (default ``lin_1.2``,
+        :data:`sb3_nsr.transfer.handover.HELD_FRACTION`); ``None`` for the two-class split of D
     :param nsr_outlier_fence: with ``nsr_tau="auto"``, never route the NSR phase's states whose D lies this many
-        robust standard deviations above its median
+        robust standard deviations above its median (default 3); ``None`` for no fence
     :param nsr_team_fraction: the fraction of the episodes after the NSR phase that run without the router
     :param nsr_handover: ``"tau"`` (the paper's) or ``"critic"`` (also the team's own critic must agree with the expert)
     :param nsr_distil_steps: gradient steps fitting the team to its experts on the NSR phase's states at its end
@@ -152,7 +153,7 @@ class NSRValueTransfer(RoutedTeam):
         max_grad_norm: float = 10,
         double_q: bool = True,
         loss: str = "mse",
-        nsr_tau: float | Schedule | str = 1.0,
+        nsr_tau: float | Schedule | str = AUTO,
         n_step: int = 1,
         delta: float = 0.8,
         nsr_steps: int = 10_000,
@@ -166,9 +167,9 @@ class NSRValueTransfer(RoutedTeam):
         imitation_coef: float | Schedule = 1.0,
         expert_margin: float = 0.8,
         imitation_q_filter: bool = False,
-        nsr_routed_fraction: float | Schedule | None = None,
-        nsr_outlier_fence: float | None = None,
-        nsr_team_fraction: float = 0.0,
+        nsr_routed_fraction: float | Schedule | None = HELD_FRACTION,
+        nsr_outlier_fence: float | None = OUTLIER_FENCE,
+        nsr_team_fraction: float = 0.5,
         nsr_handover: str = "tau",
         nsr_distil_steps: int = 0,
         nsr_distil_target: str = "values",
@@ -190,9 +191,8 @@ class NSRValueTransfer(RoutedTeam):
         if nsr_patience is not None:
             check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
         #: how the team takes states over from its experts (saved with the model)
-        self.handover = Handover(nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin,
-                                 imitation_q_filter, nsr_handover, nsr_distil_steps, nsr_distil_target,
-                                 nsr_outlier_fence)  # fmt: skip
+        self.handover = Handover(nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin, imitation_q_filter,
+                                 nsr_handover, nsr_distil_steps, nsr_distil_target, nsr_outlier_fence)  # fmt: skip
         self.handover.check()
         if nsr_bootstrap == "executed" or self.handover.imitates:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
@@ -274,9 +274,8 @@ class NSRValueTransfer(RoutedTeam):
 
     @property
     def current_nsr_tau(self) -> float:
-        """``nsr_tau`` now: the value of its schedule at the current progress, or the number it is; with
-        ``"auto"``, the one chosen (NaN before the NSR phase has ended), or with ``nsr_routed_fraction`` the D
-        under which that fraction (its schedule's value now) of the NSR phase's states lie."""
+        """``nsr_tau`` now (:meth:`sb3_nsr.transfer.handover.Handover.tau_now`; NaN with ``"auto"`` before the NSR
+        phase has ended)."""
         return self.handover.tau_now(self._current_progress_remaining)
 
     @property

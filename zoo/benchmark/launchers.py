@@ -90,7 +90,7 @@ def plan(
                 if (algos and algo not in algos) or (labels and label not in labels):
                     continue
                 budget_overrides = SMALL_BUDGET if budget == "small" else {"n_timesteps": experiment.n_timesteps}
-                base = experiment.nsr_base if algo.startswith("nsr_") else {}
+                base = experiment.nsr_start(algo) if algo.startswith("nsr_") else {}
                 overrides = {**base, **(params or {}), **variant, **budget_overrides}
                 run_dir = out / "runs" / experiment.name / label / f"seed_{seed}"
                 jobs.append(Job(experiment.name, label, algo, experiment.env_id, seed, overrides, n_episodes, str(run_dir),

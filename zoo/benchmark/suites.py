@@ -15,7 +15,16 @@ PAPER_TAUS = (2.0, 3.0, 5.0, 7.0)
 #: The paper's NSR-VFT: a fixed tau and NSR phase, no margin on the routed steps, every env routed. Every NSR run
 #: of a suite starts from it (:attr:`Experiment.nsr_base`), ``-params`` and then its label's own keys on top, so
 #: that a label means what it measured whatever a yaml entry ships.
-PAPER_NSR_VFT = {"nsr_routed_fraction": None, "imitation_coef": 0.0, "nsr_patience": None, "nsr_team_fraction": 0.0}
+PAPER_NSR_VFT = {"nsr_routed_fraction": None, "nsr_outlier_fence": None, "imitation_coef": 0.0, "nsr_patience": None,
+                 "nsr_team_fraction": 0.0}  # fmt: skip
+#: What the NSR entries held, for the keys the one default changed (2026-12-22), when the paper and handover suites'
+#: rows were measured: their NSR runs start from it (:attr:`Experiment.as_measured`), so a label keeps its meaning.
+ENTRIES_AS_MEASURED: dict[tuple[str, str], dict[str, Any]] = {
+    ("nsr_vdn", "GridWorldMap1-v0"): {"nsr_tau": 0.75},
+    ("nsr_qmix", "GridWorldMap1-v0"): {"nsr_tau": 1.0},
+    **{(algo, "GridWorldMap2-v0"): {"nsr_tau": 1.0} for algo in ("nsr_vdn", "nsr_qmix")},
+    **{(algo, env_id): {"nsr_bootstrap": "greedy"} for algo in ("nsr_vdn", "nsr_qmix") for env_id in ("PredatorPrey-v0", "PacMan-v0")},
+}  # fmt: skip
 N_EVALUATIONS = 20
 FINAL_EVALUATIONS = 3
 #: The jump start is read at this fraction of the budget: just after the 10,000-step NSR / pre-training phase.
@@ -36,6 +45,8 @@ class Experiment:
     :param nsr_base: what the NSR runs' overrides start from: the paper's NSR-VFT, at the yaml entry's tau unless
         it holds ``nsr_tau``
     :param speed_goal: the time ratio (plain over the team alone) the speed goal asks for on this task
+    :param as_measured: whether the NSR runs start from the entries as they were when the suite was measured
+        (:data:`ENTRIES_AS_MEASURED`, under ``nsr_base``), or from the entries as they ship
     """
 
     name: str
@@ -46,6 +57,11 @@ class Experiment:
     variants: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=lambda: {a: (a, {}) for a in ALL_ALGOS})
     nsr_base: dict[str, Any] = field(default_factory=lambda: PAPER_NSR_VFT)
     speed_goal: float = 2.0
+    as_measured: bool = True
+
+    def nsr_start(self, algo: str) -> dict[str, Any]:
+        """What an NSR run of ``algo`` starts from, before ``-params`` and its label's keys."""
+        return {**(ENTRIES_AS_MEASURED.get((algo, self.env_id), {}) if self.as_measured else {}), **self.nsr_base}
 
 
 def tau_label(algo: str, tau: float) -> str:
@@ -119,8 +135,8 @@ SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for alg
 #: episodes the team's own, the margin (without its Q-filter), the executed bootstrap; ``_no_margin`` without the
 #: margin, which held Pac-Man's team at its experts' level.
 SCALE_FREE_FENCE = {**SCALE_FREE_Q_FILTER, "nsr_outlier_fence": 3.0, "imitation_q_filter": False}
-FENCE = {"nsr_qmix_fence": ("nsr_qmix", SCALE_FREE_FENCE),
-         "nsr_qmix_fence_no_margin": ("nsr_qmix", {**SCALE_FREE_FENCE, "imitation_coef": 0.0})}
+FENCE = {f"{algo}_fence{suffix}": (algo, {**SCALE_FREE_FENCE, **extra}) for algo in ("nsr_vdn", "nsr_qmix")
+         for suffix, extra in (("", {}), ("_no_margin", {"imitation_coef": 0.0}))}  # fmt: skip
 
 #: Issue 30's handover by the team's own critic (``nsr_handover="critic"``): the router routes only where, besides
 #: ``D <= tau``, the team's target critic agrees with the expert, and the critic starts from the experts
@@ -164,7 +180,8 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
         Experiment(name, f"Held-out: mpe2 simple_spread, {n} agents (docs/examples/spread_task.py)", env_id, 100_000, 10,
                    {"qmix": ("qmix", {}), "dvft_qmix": ("dvft_qmix", {}), "nsr_qmix": ("nsr_qmix", {}),
                     "nsr_qmix_paper": ("nsr_qmix", PAPER_TAU_1),
-                    "nsr_qmix_handover_critic_lead": ("nsr_qmix", CRITIC_HANDOVER_LEAD), **FENCE}, nsr_base={})
+                    "nsr_qmix_handover_critic_lead": ("nsr_qmix", CRITIC_HANDOVER_LEAD), **FENCE}, nsr_base={},
+                   as_measured=False)
         for name, n, env_id in (("spread", 2, "Spread-v0"), ("spread3", 3, "Spread3-v0"))
     ),
 }  # fmt: skip
