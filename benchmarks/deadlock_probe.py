@@ -42,7 +42,8 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: The rows of ``results_exploration_from_step_0.csv`` were measured before the team's exploration schedule began
 #: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
 #: The classes' handover defaults when the rows above were measured (before the one default of 2026-12-22): every
-#: variant starts from them, so that a row keeps its meaning; ``nsr_qmix_one_default`` is the classes' defaults now.
+#: variant starts from them, so that a row keeps its meaning; ``nsr_qmix_one_default`` is the classes' defaults now,
+#: ``_no_margin`` the same without the margin (Pac-Man's entry).
 DEFAULTS_AS_MEASURED = {"nsr_tau": 1.0, "nsr_routed_fraction": None, "nsr_outlier_fence": None, "nsr_team_fraction": 0.0}
 ROUTE_NOTHING = {"nsr_tau": 0.0}
 NSR_VARIANTS: dict[str, dict] = {
@@ -61,6 +62,7 @@ NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_scale_free_q_filter": {"scale_free": True},
     "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
     "nsr_qmix_one_default": {"one_default": True},
+    "nsr_qmix_one_default_no_margin": {"one_default": True, "imitation_coef": 0.0},
 }
 VARIANTS = ("qmix", *NSR_VARIANTS)
 COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "routed_fraction",

@@ -696,6 +696,14 @@ def test_a_model_saved_with_a_count_of_team_envs_loads_with_their_fraction(tmp_p
     loaded = NSRVDN.load(tmp_path / "old.zip", env=routed_vec_env(n_envs=4))
     assert loaded.nsr_team_fraction == 0.5 and not hasattr(loaded, "nsr_team_envs")
     assert (loaded.handover.tau, loaded.handover.imitation_coef, loaded.nsr_tau) == (0.25, 0.5, 0.25)
+    # What such a zip does not hold it did as the paper's NSR-VFT, not as the classes' defaults now do.
+    assert loaded.nsr_routed_fraction is None and loaded.nsr_outlier_fence is None
+    data.pop("nsr_team_envs")  # a zip of before the team's own episodes: every episode routed
+    files["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(tmp_path / "older.zip", "w") as new:
+        for name, content in files.items():
+            new.writestr(name, content)
+    assert NSRVDN.load(tmp_path / "older.zip", env=routed_vec_env(n_envs=4)).nsr_team_fraction == 0.0
 
 
 def test_the_flat_handover_attributes_are_the_handovers_fields(tmp_path):

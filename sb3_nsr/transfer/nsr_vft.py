@@ -60,18 +60,17 @@ class NSRValueTransfer(RoutedTeam):
     The team's exploration schedule (``exploration_fraction`` of its ``exploration_initial_eps`` down to
     ``exploration_final_eps``) runs over the steps after the NSR phase, where the team acts, not over the whole
     run: counted from step 0 it would be spent in the phase, where the experts act, and a team whose phase takes
-    a quarter of the run would start at epsilon 0.2 (an extension, measured on the deadlock corridor,
-    ``BENCHMARKS.md``). ``team_start_step`` is where it began.
+    a quarter of the run would start at epsilon 0.2 (an extension, ``BENCHMARKS.md``); ``team_start_step``.
 
     Constructor arguments are VDN's and QMIX's (DQN's order, see
     :class:`sb3_nsr.common.value_decomposition.ValueDecomposition`; ``tau`` is SB3's soft-update coefficient
     there), with NSR-VFT's after ``loss``. Those of how the team takes states over are the fields of its
     :class:`sb3_nsr.transfer.handover.Handover`, documented in full there (``model.nsr_tau`` is
-    ``model.handover.tau``). Their defaults are one recipe with no parameter in reward units, the same on every
-    task (``docs/design.md``, "One default handover"): tau from the NSR phase's own D, every state under its
-    outlier fence routed for the first sixth of training and then fewer, down to none; half the episodes the
-    team's own; DQfD's margin on the routed steps. The paper's NSR-VFT is ``nsr_tau=1.0, imitation_coef=0.0,
-    nsr_team_fraction=0.0, nsr_patience=None, nsr_bootstrap="greedy"``.
+    ``model.handover.tau``). Their defaults are one recipe on every task, its tau in no unit (``docs/design.md``,
+    "One default handover"): from the NSR phase's own D, every state under its outlier fence routed for the first
+    sixth of training, then fewer, down to none; half the episodes the team's own; DQfD's margin on the routed
+    steps. The paper's NSR-VFT is ``nsr_tau=1.0, imitation_coef=0.0, nsr_team_fraction=0.0, nsr_patience=None,
+    nsr_bootstrap="greedy"``.
 
     :param nsr_tau: the paper's similarity threshold tau (the experts act where ``D <= nsr_tau``): a number, a
         schedule or ``"auto"`` (the default: from the NSR phase's D, by ``nsr_routed_fraction`` and
@@ -80,13 +79,11 @@ class NSRValueTransfer(RoutedTeam):
     :param delta: probability that an agent follows its expert during the NSR phase
     :param nsr_steps: env steps of the NSR phase (with ``nsr_patience``, the most it may take)
     :param nsr_target: ``"bootstrapped"`` (default, measured in ``BENCHMARKS.md``) or ``"literal"``
-    :param routing_rule: ``"joint"`` (the paper's) or ``"per_agent"`` (each agent follows its expert where its
-        own ``D`` is small)
-    :param nsr_kwargs: the NSR networks and their fit: ``net_arch`` ([64, 64]), ``n_epochs`` (20),
-        ``batch_size`` (256), ``learning_rate`` (1e-3); they use the team policy's features extractor
-    :param nsr_reset_options: ``options`` of every reset during the NSR phase, so that its episodes cover the
-        states the experts alone would not reach; ``None`` for those the team task declares
-        (:func:`sb3_nsr.register_team_task`; the grid worlds declare ``{"random_starts": True}``)
+    :param routing_rule: ``"joint"`` (the paper's) or ``"per_agent"`` (each agent routed by its own ``D``)
+    :param nsr_kwargs: the NSR networks (on the team's features extractor) and their fit: ``net_arch`` ([64, 64]),
+        ``n_epochs`` (20), ``batch_size`` (256), ``learning_rate`` (1e-3)
+    :param nsr_reset_options: ``options`` of every reset during the NSR phase; ``None`` for those the team task
+        declares (:func:`sb3_nsr.register_team_task`; the grid worlds' ``{"random_starts": True}``)
     :param nsr_bootstrap: how the TD target values the next state: ``"executed"`` (the default, an extension:
         where the router will hand an agent to its expert, that expert's action; needs a
         :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default then) or ``"greedy"`` (the paper's:
@@ -100,8 +97,8 @@ class NSRValueTransfer(RoutedTeam):
         finished episodes but every fifth and scored on those (``nsr/holdout_loss``)
     :param nsr_check_freq: env steps between those checks
     :param nsr_routed_fraction: with ``nsr_tau="auto"``, tau such that this fraction of the NSR phase's states
-        under the fence is routed: a number or a schedule (default ``lin_1.2``,
-        :data:`sb3_nsr.transfer.handover.HELD_FRACTION`); ``None`` for the two-class split of D
+        under the fence is routed, a number or a schedule (``lin_1.2``: ``HELD_FRACTION``); ``None``: the fence
+        itself, or without one the two-class split
     :param nsr_outlier_fence: with ``nsr_tau="auto"``, never route the NSR phase's states whose D lies this many
         robust standard deviations above its median (default 3); ``None`` for no fence
     :param nsr_team_fraction: the fraction of the episodes after the NSR phase that run without the router
@@ -191,8 +188,9 @@ class NSRValueTransfer(RoutedTeam):
         if nsr_patience is not None:
             check_ranges(nsr_patience=nsr_patience, nsr_check_freq=nsr_check_freq)
         #: how the team takes states over from its experts (saved with the model)
-        self.handover = Handover(nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin, imitation_q_filter,
-                                 nsr_handover, nsr_distil_steps, nsr_distil_target, nsr_outlier_fence)  # fmt: skip
+        self.handover = self._arguments_handover = Handover(
+            nsr_tau, nsr_routed_fraction, nsr_team_fraction, imitation_coef, expert_margin, imitation_q_filter, nsr_handover,
+            nsr_distil_steps, nsr_distil_target, nsr_outlier_fence)  # fmt: skip
         self.handover.check()
         if nsr_bootstrap == "executed" or self.handover.imitates:
             replay_buffer_class = replay_buffer_class or RoutedDictReplayBuffer
@@ -252,6 +250,8 @@ class NSRValueTransfer(RoutedTeam):
         super()._setup_model()
         if "_nsr_collector" in self.__dict__:  # a model saved before the NSR phase was one object
             self.nsr_phase = NSRPhase.restored(self.__dict__.pop("_nsr_collector"))
+        if self.handover is self.__dict__.pop("_arguments_handover", None) and "nsr_tau" in self.__dict__:
+            self.handover = Handover()  # a zip of flat attributes: what it lacks did what the paper's NSR-VFT does
         adopt_flat_attributes(self)  # a model saved before the handover was one object, or load(nsr_tau=0.5)
         team_envs = self.__dict__.pop("nsr_team_envs", None)  # a model saved before nsr_team_fraction
         if team_envs:
@@ -479,7 +479,7 @@ class NSRValueTransfer(RoutedTeam):
     # ------------------------------------------------------------------------------------------- saving
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_margin_losses", "_routers_tau",
-                "_env_modes", "_filtered"]
+                "_env_modes", "_filtered", "_arguments_handover"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
