@@ -30,7 +30,9 @@ def small_kwargs(model_class: type[ValueDecomposition], **overrides: Any) -> dic
     if model_class in DVFT_LEARNERS:
         kwargs["pretrain_steps"] = PHASE_STEPS
     if model_class in NSR_LEARNERS:
-        kwargs.update(nsr_steps=PHASE_STEPS, nsr_kwargs=dict(net_arch=[16], n_epochs=2))
+        # The router's mechanics at the paper's fixed tau with every episode routed; the one default handover is
+        # tested in test_handover.py and, through every shipped entry, in test_shipped_entries.py.
+        kwargs.update(nsr_steps=PHASE_STEPS, nsr_kwargs=dict(net_arch=[16], n_epochs=2), nsr_tau=1.0, nsr_team_fraction=0.0)
     return {**kwargs, **overrides}
 
 

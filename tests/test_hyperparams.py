@@ -190,7 +190,9 @@ def test_the_classes_defaults_are_the_yaml_default_entries(algo):
     policy_kwargs = arguments.pop("policy_kwargs")
     for key in ("n_envs", "n_timesteps", "policy", "env_kwargs", "env_wrapper"):
         arguments.pop(key, None)
-    assert {key: defaults[key] for key in arguments} == arguments
+    # A schedule is compared by its values: the yaml's lin_1.2 is a new LinearSchedule, equal to the class's in value.
+    by_value = lambda v: tuple(v(p) for p in (1.0, 0.5, 0.0)) if callable(v) else v  # noqa: E731
+    assert {key: by_value(defaults[key]) for key in arguments} == {key: by_value(v) for key, v in arguments.items()}
     assert policy_kwargs == {"net_arch": [64, 64]}  # the team policies' default net_arch
 
 

@@ -250,7 +250,7 @@ class RecordExecuted(BaseCallback):
 
 @pytest.mark.parametrize(("nsr_tau", "routed"), [(1e9, True), (0.0, False)])  # tau 0: only where D is exactly 0
 def test_nsr_vdn_buffer_stores_the_executed_action(nsr_tau, routed):
-    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=nsr_tau, nsr_steps=100, seed=0,
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=nsr_tau, nsr_steps=100, nsr_team_fraction=0.0, seed=0,
                    nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))
     recorder = RecordExecuted()
     model.learn(300, callback=recorder)
@@ -269,7 +269,7 @@ def test_nsr_vdn_buffer_stores_the_executed_action(nsr_tau, routed):
 
 
 def test_nsr_bootstrap_executed_values_the_next_state_by_the_routed_action():
-    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="executed",
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, nsr_team_fraction=0.0, seed=0, nsr_bootstrap="executed",
                    imitation_coef=0.0, nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **dict(SMALL, learning_starts=100))  # TD alone
     model.learn(300)
     buffer = model.replay_buffer
@@ -321,7 +321,7 @@ def test_nsr_phase_feeds_the_collector_and_stores_nothing():
 def test_nsr_logging(tmp_path):
     from stable_baselines3.common.logger import configure
 
-    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0,
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, nsr_team_fraction=0.0, seed=0,
                    nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(300, log_interval=1)
@@ -349,7 +349,7 @@ def test_a_fitted_nsr_model_learns_without_waiting_for_a_new_nsr_phase(tmp_path)
 
 def test_nsr_tau_is_not_the_soft_update_tau():
     # ``tau`` stays SB3's Polyak coefficient; the routing threshold is ``nsr_tau`` (they once shared a name).
-    model = NSRVDN("MlpPolicy", routed_vec_env(), tau=0.5, nsr_tau=3.0, nsr_steps=60, seed=0,
+    model = NSRVDN("MlpPolicy", routed_vec_env(), tau=0.5, nsr_tau=3.0, nsr_steps=60, nsr_team_fraction=0.0, seed=0,
                    nsr_kwargs=dict(n_epochs=1, net_arch=[8]), **SMALL)
     assert (model.tau, model.nsr_tau) == (0.5, 3.0)
     model.learn(80)
@@ -357,7 +357,7 @@ def test_nsr_tau_is_not_the_soft_update_tau():
     # Positional arguments keep DQN's order: the fifth is the soft-update tau.
     positional = NSRQMIX("MlpPolicy", routed_vec_env(), 1e-3, 500, 10, 8, 0.25)
     assert (positional.learning_rate, positional.buffer_size, positional.learning_starts, positional.batch_size,
-            positional.tau, positional.nsr_tau) == (1e-3, 500, 10, 8, 0.25, 1.0)
+            positional.tau, positional.nsr_tau) == (1e-3, 500, 10, 8, 0.25, "auto")  # nsr_tau: its default
 
 
 # ------------------------------------------------------------------------------------------- DVFT
@@ -478,7 +478,7 @@ def test_dvft_phases():
 
 
 def test_nsr_qmix_save_load(tmp_path):
-    model = NSRQMIX("MlpPolicy", "GridWorldMap1-v0", tau=0.5, nsr_tau=2.5, nsr_steps=300, seed=0,
+    model = NSRQMIX("MlpPolicy", "GridWorldMap1-v0", tau=0.5, nsr_tau=2.5, nsr_steps=300, nsr_team_fraction=0.0, seed=0,
                     nsr_kwargs=dict(n_epochs=5), **SMALL)
     model.learn(400)
     assert model.nsr_fitted and model.num_timesteps == 400
@@ -583,7 +583,7 @@ def test_two_class_threshold_by_hand():
 def test_nsr_tau_auto_is_chosen_after_the_nsr_phase_and_saved(tmp_path):
     from stable_baselines3.common.logger import configure
 
-    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="auto", nsr_steps=100, seed=0,
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau="auto", nsr_routed_fraction=None, nsr_outlier_fence=None, nsr_team_fraction=0.0, nsr_steps=100, seed=0,
                    nsr_kwargs=dict(n_epochs=2, net_arch=[8]), **SMALL)  # fmt: skip
     assert np.isnan(model.current_nsr_tau)
     model.set_logger(configure(str(tmp_path), ["csv"]))
@@ -749,7 +749,7 @@ def test_q_filter_and_the_filtered_margin_by_hand():
 
 
 def test_the_q_filtered_margin_lets_go_where_the_critic_prefers_another_action():
-    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
+    model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, nsr_team_fraction=0.0, seed=0, nsr_bootstrap="greedy",
                    imitation_coef=1.0, imitation_q_filter=True, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
                    **dict(SMALL, learning_starts=100))  # fmt: skip
     model.learn(300)
@@ -784,7 +784,7 @@ def test_imitation_makes_the_team_choose_the_experts_actions_where_they_acted():
     """Every step routed: the team's greedy actions become the experts' (GREEDY), which TD alone never teaches."""
 
     def greedy_agreement(imitation_coef: float) -> float:
-        model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
+        model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, nsr_team_fraction=0.0, seed=0, nsr_bootstrap="greedy",
                        imitation_coef=imitation_coef, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
                        **dict(SMALL, learning_starts=100, train_freq=1))  # fmt: skip
         model.learn(1_100)

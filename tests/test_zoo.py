@@ -343,7 +343,7 @@ def test_transfer_train_log_layout(transfer_log, algo):
             assert (config["nsr_tau"], config["n_step"], config["routing_rule"], config["nsr_target"]) == (2.0, 3, "per_agent", "literal")
             assert model.tau == 1.0  # SB3's soft-update coefficient is another parameter
         else:  # the yaml's
-            assert (model.nsr_tau, model.n_step, model.routing_rule, model.nsr_target) == (1.0, 1, "joint", "bootstrapped")
+            assert (model.nsr_tau, model.n_step, model.routing_rule, model.nsr_target) == ("auto", 1, "joint", "bootstrapped")
     else:
         assert model.pretrain_steps == 200 and model.alpha == 0.5 and model.pretrain_epsilon == 0.1
 
@@ -370,7 +370,8 @@ def test_routed_eval_callback(algo_class, phase_key):
     env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=0, wrapper_class=expert_router)
     eval_env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=1, wrapper_class=expert_router)
     assert eval_env.get_attr("mode") == ["team"]  # the router's default: the team's actions pass through
-    model = algo_class("MlpPolicy", env, learning_starts=50, buffer_size=1000, seed=0, **{phase_key: 100})
+    fixed_tau = {"nsr_tau": 1.0} if algo_class is NSRVDN else {}  # a tau that stays, to compare with the router's
+    model = algo_class("MlpPolicy", env, learning_starts=50, buffer_size=1000, seed=0, **{phase_key: 100}, **fixed_tau)
     callback = RoutedEvalCallback(eval_env, n_eval_episodes=1, eval_freq=150, verbose=0)
     model.learn(150, callback=callback)
     assert np.isfinite(callback.last_mean_reward)  # it evaluated, at step 150
@@ -387,13 +388,14 @@ def test_enjoy_nsr_qmix(transfer_log):
     transfer_run(transfer_log, "nsr_qmix")
     result = zoo("zoo.enjoy", "--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-f", transfer_log, "-n", 60, "--no-render")
     assert result.returncode == 0, result.stderr
-    assert "Router: mode 'route', tau 1.0, rule 'joint'" in result.stdout
+    # The entry's held fraction has handed every state over by the end of training: tau 0 at the saved step.
+    assert "Router: mode 'route', tau 0.0, rule 'joint'" in result.stdout
     episodes = [line for line in result.stdout.splitlines() if line.startswith("Episode ")]
     assert len(episodes) == 1 and "length 50" in episodes[0]
     alone = zoo("zoo.enjoy", "--algo", "nsr_qmix", "--env", "GridWorldMap1-v0", "-f", transfer_log, "-n", 60, "--no-render",
                 "--team-alone")  # fmt: skip
     assert alone.returncode == 0, alone.stderr
-    assert "Router: mode 'team', tau 1.0, rule 'joint'" in alone.stdout
+    assert "Router: mode 'team', tau 0.0, rule 'joint'" in alone.stdout
 
 
 def test_optimize_nsr_qmix(tmp_path):
@@ -497,6 +499,7 @@ BAD_RANGES = [
     ("nsr_vdn", "expert_margin:0", "expert_margin must be positive"),
     ("nsr_vdn", ["nsr_tau:auto", "nsr_routed_fraction:-0.5"], "nsr_routed_fraction must be at least 0"),
     ("nsr_qmix", "nsr_team_fraction:1.0", "nsr_team_fraction must be in [0, 1)"),
+    ("nsr_vdn", "nsr_outlier_fence:-1.0", "nsr_outlier_fence must be above 0"),
     ("nsr_qmix", "nsr_distil_steps:-1", "nsr_distil_steps must be a whole number, at least 0"),
     ("dvft_qmix", "pretrain_steps:-1", "pretrain_steps must be at least 0"),
     ("dvft_qmix", "pretrain_epsilon:1.5", "pretrain_epsilon must be in [0, 1]"),
