@@ -14,7 +14,8 @@
 #   state under the fence routed for the first sixth of the budget, then fewer, down to none);
 # - nsr_team_fraction: 0.5 (half the training episodes after the NSR phase run by the team alone, with any n_envs);
 # - imitation_coef: 1.0 (DQfD's margin on the routed steps; expert_margin 0.8), but 0.0 on PacMan-v0, measured
-#   better there: with the margin the team alone stays at its experts' level;
+#   better there: with the margin the team alone stays at its experts' level; and no fence on PacMan-v0, measured
+#   better there too (nsr_outlier_fence: null, below);
 # - the NSR phase that ends once its held-out loss stops improving (nsr_patience: 2, nsr_check_freq: 1000,
 #   nsr_steps: 10000 its cap; null: the paper's fixed phase), n_step: 1, delta: 0.8, the bootstrapped NSR target,
 #   the joint routing rule and nsr_bootstrap: executed (measured choices, BENCHMARKS.md).
@@ -148,7 +149,10 @@ PacMan-v0:
   policy_kwargs: "dict(net_arch=[64, 64])"
   env_wrapper: sb3_nsr.transfer.expert_router
   nsr_tau: auto
-  nsr_outlier_fence: 3.0
+  # No fence on Pac-Man, measured better there (BENCHMARKS.md, "One default: the outlier fence"): with it NSR-QMIX lost
+  # the jump start on one seed of 4 (-75 at 15%) and its team alone collapsed on another (-83.5); without it
+  # (fraction_held_team_envs_early) both goals were met, 5 seeds.
+  nsr_outlier_fence: null
   nsr_routed_fraction: lin_1.2
   nsr_team_fraction: 0.5
   n_step: 1
