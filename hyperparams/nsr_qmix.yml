@@ -6,7 +6,7 @@
 # the steps after the NSR phase, where the team acts (docs/design.md). The env runs under
 # sb3_nsr.transfer.expert_router (env_wrapper): the router with the experts of the task (sb3_nsr/pretrained).
 #
-# NSR-VFT's keys are one recipe on every id, the classes' defaults, with no parameter in reward units
+# NSR-VFT's keys are one recipe on every id, the classes' defaults, with no tau in reward units
 # (docs/design.md, "One default handover"; BENCHMARKS.md, "Transfer on a task nobody tuned"):
 # - nsr_tau: auto (tau from the NSR phase's own D; `tau` stays SB3's soft-update coefficient), with
 #   nsr_outlier_fence: 3.0 (the phase's states whose D lies 3 robust standard deviations above its median, where
