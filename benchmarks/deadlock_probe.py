@@ -43,7 +43,7 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
 #: The classes' handover defaults when the rows above were measured (before the one default of 2026-12-22): every
 #: variant starts from them, so that a row keeps its meaning; ``nsr_qmix_one_default`` is the classes' defaults now,
-#: ``_no_margin`` the same without the margin (Pac-Man's entry).
+#: ``_no_margin`` the same without the margin (Pac-Man's entry), ``_auto_margin`` with the margin of each expert's own lead.
 DEFAULTS_AS_MEASURED = {"nsr_tau": 1.0, "nsr_routed_fraction": None, "nsr_outlier_fence": None, "nsr_team_fraction": 0.0}
 ROUTE_NOTHING = {"nsr_tau": 0.0}
 NSR_VARIANTS: dict[str, dict] = {
@@ -63,6 +63,7 @@ NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
     "nsr_qmix_one_default": {"one_default": True},
     "nsr_qmix_one_default_no_margin": {"one_default": True, "imitation_coef": 0.0},
+    "nsr_qmix_one_default_auto_margin": {"one_default": True, "expert_margin": "auto"},
 }
 VARIANTS = ("qmix", *NSR_VARIANTS)
 COLUMNS = ("variant", "seed", "steps", "team_alone_return", "nsr_phase_steps", "routed_fraction",

@@ -287,3 +287,54 @@ def test_a_fixed_tau_leaves_the_fence_and_the_fraction_unused_and_the_fence_is_p
     assert fixed.tau_now(1.0) == 1.0 and fixed.tau_now(0.0) == 1.0
     with pytest.raises(ValueError, match="nsr_outlier_fence must be above 0"):
         Handover(tau="auto", outlier_fence=0.0).check()
+
+
+def test_the_expert_s_lead_by_hand():
+    from wrappers.nsr_router import action_lead
+
+    # Agent 0: 1.0 over 0.4; agent 1: its greedy 0 and action 4 tie at 1.0, so no lead.
+    np.testing.assert_allclose(action_lead(EXPERT_Q), [0.6, 0.0])
+    assert np.isnan(action_lead(np.array([np.nan, 1.0])))
+    router = make_router()
+    router.reset(seed=0)
+    np.testing.assert_allclose(router.step(TEAM_ACTION)[4]["expert_lead"], [0.6, 0.0])
+
+
+def test_the_auto_margin_is_each_expert_s_own_lead_on_any_reward_scale():
+    from sb3_nsr.transfer.handover import Handover
+
+    # As in the fixed margin's case by hand, but each pair's margin is its expert's lead: 0.3 and 1.0.
+    values = th.tensor([[[1.0, 0.5], [1.0, 0.5]]])
+    actions, routed, leads = th.tensor([[0, 1]]), th.ones(1, 2), th.tensor([[0.3, 1.0]])
+    handover = Handover(expert_margin="auto")
+    loss, _ = handover.margin_loss(values, actions, routed, expert_leads=leads)
+    # Agent 0: max(1.0, 0.5 + 0.3) - 1.0 = 0; agent 1: max(1.0 + 1.0, 0.5) - 0.5 = 1.5; their mean 0.75.
+    assert loss.item() == pytest.approx(0.75)
+    # Rewards ten times larger make values and leads ten times larger: the loss scales, its zeros stay.
+    assert handover.margin_loss(10 * values, actions, routed, expert_leads=10 * leads)[0].item() == pytest.approx(7.5)
+    assert handover.margin_loss(values, actions, th.tensor([[1.0, 0.0]]), expert_leads=leads)[0].item() == 0.0
+
+
+def test_distilling_the_lead_with_the_auto_margin_uses_each_state_s_own():
+    distillation = ExpertValueDistillation()
+    distillation.add(np.zeros((2, 4)), np.array([[1.0, 3.0], [np.nan, np.nan]]))  # agent 0's expert leads by 2.0
+    loss = distillation.fit(Biases(2, 2), lambda loss: None, n_steps=1, batch_size=4, target="lead", margin="auto", seed=0)
+    assert loss == pytest.approx(2.0)
+
+
+def test_the_auto_margin_trains_on_the_stored_leads_and_only_auto_is_a_word():
+    from sb3_nsr.transfer.handover import large_margin_loss
+
+    env = make_vec_env("GridWorldMap1-v0", n_envs=1, seed=0, wrapper_class=stub_expert_router)
+    model = NSRVDN("MlpPolicy", env, nsr_tau=1e9, nsr_team_fraction=0.0, nsr_steps=100, nsr_patience=None,
+                   learning_starts=100, expert_margin="auto", seed=0)  # fmt: skip
+    model.learn(300)
+    batch = model.replay_buffer.sample(16)
+    np.testing.assert_allclose(batch.expert_leads.numpy(), np.tile([0.6, 0.0], (16, 1)), atol=1e-6)
+    with th.no_grad():
+        values = model.q_net(batch.observations["obs"])
+        by_lead = model.handover.margin_loss(values, batch.actions, batch.routed, expert_leads=batch.expert_leads)[0]
+        expected = large_margin_loss(values, batch.actions, batch.routed, batch.expert_leads)
+    assert by_lead.item() == pytest.approx(expected.item())
+    with pytest.raises(ValueError, match="expert_margin must be a positive number or 'auto'"):
+        NSRVDN("MlpPolicy", "GridWorldMap1-v0", expert_margin="lead")

@@ -51,7 +51,7 @@ BUFFER_CASES = [
     # The paper's NSR-VFT (greedy target, no imitation) needs nothing of the routing stored.
     *(pytest.param(model_class, dict(nsr_bootstrap="greedy", imitation_coef=0.0), DictReplayBuffer, set(), id=f"{model_class.__name__}-paper")
       for model_class in NSR_LEARNERS),
-    *(pytest.param(model_class, {}, RoutedDictReplayBuffer, {"routed", "next_routed", "next_expert_actions"}, id=model_class.__name__)
+    *(pytest.param(model_class, {}, RoutedDictReplayBuffer, {"routed", "next_routed", "next_expert_actions", "expert_leads"}, id=model_class.__name__)
       for model_class in NSR_LEARNERS),
 ]  # fmt: skip
 

@@ -277,6 +277,7 @@ def test_nsr_bootstrap_executed_values_the_next_state_by_the_routed_action():
     # Every state is routed (tau is huge): each stored transition says so, with the experts' greedy actions.
     assert buffer.next_routed[: buffer.size(), 0].all()
     assert (buffer.next_expert_actions[: buffer.size(), 0] == GREEDY).all()
+    assert (buffer.expert_leads[: buffer.size(), 0] >= 0).all() and buffer.expert_leads[: buffer.size(), 0].any()
     batch = buffer.sample(32)
     expected = model.td_target(batch.rewards, batch.next_observations, batch.dones, th.ones(32, 2),
                                th.as_tensor(np.tile(GREEDY, (32, 1))))  # fmt: skip

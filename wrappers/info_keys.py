@@ -21,6 +21,7 @@ ROUTED = "routed"  #: per agent: its action came from its expert
 NSR_DISTANCE = "nsr_distance"  #: per agent: D = |R(s_i) - q_i(s_i, pi_i(s_i))| (route mode)
 EXPERT_VALUES = "expert_values"  #: per agent: max_a q_i(s_i, a) at the step's start state
 EXPERT_Q_EXECUTED = "expert_q_executed"  #: per agent: q_i(s_i, executed a_i)
+EXPERT_LEAD = "expert_lead"  #: per agent: how far its expert's greedy action leads its next best there (NaN: done)
 START_LOCAL_OBS = "start_local_obs"  #: the local views the step started from (the NSR phase fits on them)
 START_EXPERT_Q_VALUES = "start_expert_q_values"  #: per agent: q_i(s_i, .) at the step's start state (the NSR phase)
 FINAL_EXPERT_VALUES = "final_expert_values"  #: at an episode's end: max_a q_i at the last state

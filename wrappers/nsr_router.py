@@ -31,6 +31,16 @@ def nsr_distance(nsr_values: np.ndarray, expert_values: np.ndarray, agents_done:
     return distance if agents_done is None else np.where(agents_done, np.nan, distance)
 
 
+def action_lead(q_values: np.ndarray) -> np.ndarray:
+    """
+    How far the greedy action's value leads the next best action's, ``max_a q(a) - max_{a != argmax} q(a)``, along
+    the last axis: in the values' own units, so a margin of it scales with the task's rewards (0 where two actions
+    tie, NaN where the values are).
+    """
+    top_two = np.sort(np.asarray(q_values), axis=-1)[..., -2:]
+    return top_two[..., 1] - top_two[..., 0]
+
+
 def routed_agents(distance: np.ndarray, tau: float, rule: str, agents_done: np.ndarray, taken_over: np.ndarray | None = None) -> np.ndarray:
     """
     The routing rule (Algorithm 2, line 15): per agent, whether it executes its expert's greedy action. With
@@ -268,6 +278,7 @@ class NSRRouter(gym.Wrapper):
         info[keys.ROUTED] = routed
         info[keys.EXPERT_VALUES] = q_values.max(axis=1)
         info[keys.EXPERT_Q_EXECUTED] = np.where(done_at_start, np.nan, q_values[np.arange(self.n_agents), executed])
+        info[keys.EXPERT_LEAD] = np.where(done_at_start, np.nan, action_lead(q_values))
         info.update(extra)
         if self.report_start_views:
             info[keys.START_LOCAL_OBS] = start_views

@@ -1,5 +1,6 @@
 """Replay buffers that also keep what the router reported: the experts' q-values of the executed actions (DVFT's
-distillation targets), or what the router will execute at the next state (NSR-VFT's executed-action target)."""
+distillation targets), or what the router will execute at the next state (NSR-VFT's executed-action target) and
+how far each expert's action led (NSR-VFT's margin of ``expert_margin="auto"``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
-from wrappers.info_keys import EXPERT_Q_EXECUTED, NEXT_EXPERT_ACTION, NEXT_ROUTED, ROUTED
+from wrappers.info_keys import EXPERT_LEAD, EXPERT_Q_EXECUTED, NEXT_EXPERT_ACTION, NEXT_ROUTED, ROUTED
 
 
 class ExpertQReplayBufferSamples(NamedTuple):
@@ -81,13 +82,14 @@ class RoutedReplayBufferSamples(NamedTuple):
     routed: th.Tensor  # (batch, n_agents), 1.0 where the agent's expert chose the stored action
     next_routed: th.Tensor  # (batch, n_agents), 1.0 where the router will hand the agent to its expert
     next_expert_actions: th.Tensor  # (batch, n_agents), the experts' greedy actions at the next state
+    expert_leads: th.Tensor  # (batch, n_agents), how far each expert's greedy action led its next best; 0 if unknown
 
 
 class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
     """
     SB3's ``DictReplayBuffer`` plus, per transition, the router's decisions: at the state the action was taken
-    in (``info["routed"]``) and at the next state (``info["next_routed"]``, ``info["next_expert_action"]``); not
-    routed when the info has none.
+    in (``info["routed"]``, and ``info["expert_lead"]``: by how much each expert preferred its action) and at the
+    next state (``info["next_routed"]``, ``info["next_expert_action"]``); not routed when the info has none.
     """
 
     def __init__(self, buffer_size: int, observation_space, action_space, *args: Any, **kwargs: Any) -> None:
@@ -95,18 +97,22 @@ class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
         self.routed = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=bool)
         self.next_routed = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=bool)
         self.next_expert_actions = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=np.int64)
+        self.expert_leads = np.zeros((self.buffer_size, self.n_envs, self.action_dim), dtype=np.float32)
 
     def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
         for env_index, info in enumerate(infos):
             self.routed[self.pos, env_index] = info.get(ROUTED, False)
             self.next_routed[self.pos, env_index] = info.get(NEXT_ROUTED, False)
             self.next_expert_actions[self.pos, env_index] = info.get(NEXT_EXPERT_ACTION, 0)
+            self.expert_leads[self.pos, env_index] = np.nan_to_num(info.get(EXPERT_LEAD, 0.0))  # NaN: no expert acted
         super().add(obs, next_obs, action, reward, done, infos)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         if "routed" not in state:  # a buffer saved before the routed flags were kept: none of its steps counts as routed
             self.routed = np.zeros_like(self.next_routed)
+        if "expert_leads" not in state:  # nor the experts' leads: a margin of "auto" is 0 on its steps
+            self.expert_leads = np.zeros(self.next_routed.shape, dtype=np.float32)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> RoutedReplayBufferSamples:  # type: ignore[override]
         batch_indices, env_indices = self.draw_indices(batch_size)
@@ -114,5 +120,6 @@ class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
         routed = self.to_torch(self.routed[batch_indices, env_indices].astype(np.float32))
         next_routed = self.to_torch(self.next_routed[batch_indices, env_indices].astype(np.float32))
         actions = self.to_torch(self.next_expert_actions[batch_indices, env_indices])
+        leads = self.to_torch(self.expert_leads[batch_indices, env_indices])
         return RoutedReplayBufferSamples(samples.observations, samples.actions, samples.next_observations, samples.dones,
-                                         samples.rewards, routed, next_routed, actions)  # fmt: skip
+                                         samples.rewards, routed, next_routed, actions, leads)  # fmt: skip

@@ -10,8 +10,9 @@ How NSR-VFT's team takes states over from its experts: the handover choices, in 
 
 and beyond the paper's tau (all extensions):
 
-* DQfD's margin on the routed steps (:func:`large_margin_loss`), which may let go where the team's critic prefers
-  another action (:func:`q_filter`);
+* DQfD's margin on the routed steps (:func:`large_margin_loss`), a number of reward units or ``"auto"``, each
+  expert's own lead at the state (:func:`wrappers.nsr_router.action_lead`), which may let go where the team's
+  critic prefers another action (:func:`q_filter`);
 * the handover by the team's own critic (``NSRVDN(nsr_handover="critic")``): the router hands an agent to its
   expert only where the team's critic agrees with the expert (:meth:`wrappers.NSRRouter.taken_over`), so a state
   the team has learned to do better in is the team's, whatever tau says; the routers read a snapshot of it
@@ -38,9 +39,9 @@ from stable_baselines3.common.utils import LinearSchedule
 from sb3_nsr.common.policies import AgentQNetworks
 from sb3_nsr.common.ranges import check_ranges
 from sb3_nsr.transfer.nsr import two_class_threshold
-from wrappers.nsr_router import routing_statistic
+from wrappers.nsr_router import action_lead, routing_statistic
 
-#: ``nsr_tau`` chosen from the NSR phase's distances.
+#: ``nsr_tau`` chosen from the NSR phase's distances; ``expert_margin`` read from each expert's own lead.
 AUTO = "auto"
 #: The default ``nsr_routed_fraction`` (the zoo's ``lin_1.2``): every state under the fence for the first sixth of
 #: training, where the jump start is read, then fewer, linearly, down to none at the end.
@@ -101,7 +102,7 @@ def tau_now(nsr_tau: Any, progress_remaining: float, routed_fraction: Any = None
 
 
 def check_handover(nsr_tau: Any, nsr_routed_fraction: Any, nsr_team_fraction: float, imitation_coef: Any,
-                   expert_margin: float, nsr_handover: str, nsr_distil_steps: int, nsr_distil_target: str,
+                   expert_margin: float | str, nsr_handover: str, nsr_distil_steps: int, nsr_distil_target: str,
                    nsr_outlier_fence: float | None = None) -> None:  # fmt: skip
     """NSR-VFT's handover choices as :class:`sb3_nsr.transfer.NSRValueTransfer` takes them.
 
@@ -109,6 +110,8 @@ def check_handover(nsr_tau: Any, nsr_routed_fraction: Any, nsr_team_fraction: fl
     """
     if isinstance(nsr_tau, str) and nsr_tau != AUTO:
         raise ValueError(f"nsr_tau must be a number, a schedule or {AUTO!r}, got {nsr_tau!r}")
+    if isinstance(expert_margin, str) and expert_margin != AUTO:
+        raise ValueError(f"expert_margin must be a positive number or {AUTO!r}, got {expert_margin!r}")
     if nsr_handover not in HANDOVERS:
         raise ValueError(f"nsr_handover must be one of {HANDOVERS}, got {nsr_handover!r}")
     check_ranges(nsr_distil_steps=nsr_distil_steps)
@@ -153,8 +156,10 @@ class Handover:
         measured, ``BENCHMARKS.md``); 0 is the paper's NSR-VFT. A number or a schedule (``lin_1.0``: from 1 down to
         0, so that the TD loss alone decides the team's actions by the end, also in the states the experts acted
         in). Needs :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer` (the default then)
-    :param expert_margin: (``expert_margin``) the margin by which the expert's action must lead the others (DQfD's
-        0.8)
+    :param expert_margin: (``expert_margin``) the margin by which the expert's action must lead the others: a number
+        in the task's reward units (DQfD's 0.8), or ``"auto"``, at each routed state the lead of that expert's greedy
+        action over its next best in the expert's own values (:func:`wrappers.nsr_router.action_lead`), which has no
+        unit of its own: the team prefers the expert's action as firmly as the expert does, on any reward scale
     :param q_filter: (``imitation_q_filter``) apply the margin only where the team's own critic (the target network)
         values the expert's action at least as high as every other (:func:`q_filter`, Nair et al. 2018), an
         extension: the team takes a state over, as far as the margin goes, once its own values say another action
@@ -171,7 +176,7 @@ class Handover:
         extension; 0 for none
     :param distil_target: (``nsr_distil_target``) what the team's agent networks are fitted to: ``"values"``, the
         experts' q-values of every action, or ``"lead"``, only their greedy actions' lead by ``expert_margin``
-        (DQfD's margin), so that the team's greedy actions are the experts' while its values stay its own
+        (DQfD's margin; with ``"auto"``, the experts' own lead at each state), so that the team's greedy actions are the experts' while its values stay its own
     :param outlier_fence: (``nsr_outlier_fence``) with ``nsr_tau="auto"`` (unused otherwise), an extension: the NSR phase's states
         whose D lies above :func:`outlier_fence` of this many robust standard deviations of D are never routed, those
         where the experts interfere most (the grid maps' doorway, where they deadlock); tau is the fence, or with
@@ -182,7 +187,7 @@ class Handover:
     routed_fraction: Any = None
     team_fraction: float = 0.0
     imitation_coef: Any = 1.0
-    expert_margin: float = 0.8
+    expert_margin: float | str = 0.8
     q_filter: bool = False
     mode: str = TAU
     distil_steps: int = 0
@@ -242,11 +247,12 @@ class Handover:
         return runs_alone(int(self.team_episodes[env_index]) * n_envs + env_index, self.team_fraction)
 
     def margin_loss(self, agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor,
-                    critic_values: th.Tensor | None = None) -> tuple[th.Tensor, float | None]:  # fmt: skip
+                    critic_values: th.Tensor | None = None, expert_leads: th.Tensor | None = None) -> tuple[th.Tensor, float | None]:  # fmt: skip
         """
         DQfD's margin (:func:`large_margin_loss`) on the routed pairs, those the critic disagrees on left out with
         ``q_filter`` (:func:`q_filter` of ``critic_values``, the target network's).
 
+        :param expert_leads: with ``expert_margin="auto"``, each expert's lead at each pair's state, (batch, n_agents)
         :return: the loss, and with ``q_filter`` the fraction of the routed pairs kept
         """
         kept = None
@@ -254,7 +260,8 @@ class Handover:
             filtered = q_filter(critic_values, actions, routed)
             kept = (filtered.sum() / routed.sum().clamp(min=1.0)).item()
             routed = filtered
-        return large_margin_loss(agent_values, actions, routed, self.expert_margin), kept
+        margin = expert_leads if self.expert_margin == AUTO else self.expert_margin
+        return large_margin_loss(agent_values, actions, routed, margin), kept
 
 
 def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) -> th.Tensor:
@@ -273,7 +280,7 @@ def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) ->
     return routed * (expert_value >= critic_values.max(dim=2).values).to(routed.dtype)
 
 
-def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float) -> th.Tensor:
+def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float | th.Tensor) -> th.Tensor:
     """
     DQfD's supervised large-margin loss (Hester et al., AAAI 2018, eq. 2) on each agent's own values, over the
     routed (agent, transition) pairs only: ``max_a [q_i(o_i, a) + margin * (a != a_E)] - q_i(o_i, a_E)``, where
@@ -283,10 +290,12 @@ def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Te
     :param agent_values: ``q_i(o_i, .)``, (batch, n_agents, n_actions)
     :param actions: the executed actions, (batch, n_agents)
     :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
+    :param margin: one number, or one per pair, (batch, n_agents)
     :return: the mean over the routed pairs (0 where there are none)
     """
     expert = actions.long().unsqueeze(2)
-    margins = th.full_like(agent_values, margin).scatter(2, expert, 0.0)
+    margin = th.as_tensor(margin, dtype=agent_values.dtype, device=agent_values.device)
+    margins = (margin.unsqueeze(-1) if margin.dim() else margin).expand_as(agent_values).scatter(2, expert, 0.0)
     gaps = (agent_values + margins).max(dim=2).values - agent_values.gather(2, expert).squeeze(2)
     return (gaps * routed).sum() / routed.sum().clamp(min=1.0)
 
@@ -342,14 +351,15 @@ class ExpertValueDistillation:
         n_steps: int,
         batch_size: int,
         target: str = VALUES,
-        margin: float = 0.8,
+        margin: float | str = 0.8,
         seed: int | None = None,
     ) -> float:
         """
         ``n_steps`` steps of ``gradient_step`` (the learner's optimizer) on minibatches of the states.
 
         :param target: ``"values"`` or ``"lead"``
-        :param margin: with ``"lead"``, by how much the expert's action must lead the others
+        :param margin: with ``"lead"``, by how much the expert's action must lead the others, or ``"auto"``: by as much as
+            the expert's does (:func:`wrappers.nsr_router.action_lead`)
         :return: the mean loss of the last 100 steps
         """
         if target not in DISTIL_TARGETS:
@@ -360,6 +370,7 @@ class ExpertValueDistillation:
         known = ~th.isnan(targets)
         targets = targets.nan_to_num()
         greedy, active = targets.argmax(dim=2), known.all(dim=2).float()
+        margins = th.as_tensor(action_lead(targets.cpu().numpy()), device=device) if margin == AUTO else margin
         generator = th.Generator(device=device)
         if seed is not None:
             generator.manual_seed(seed)
@@ -370,7 +381,7 @@ class ExpertValueDistillation:
             if target == VALUES:
                 loss = (((values - targets[batch]) * known[batch]) ** 2).sum() / known[batch].sum().clamp(min=1)
             else:
-                loss = large_margin_loss(values, greedy[batch], active[batch], margin)
+                loss = large_margin_loss(values, greedy[batch], active[batch], margins[batch] if margin == AUTO else margins)
             gradient_step(loss)
             losses.append(loss.item())
         return float(np.mean(losses[-100:])) if losses else float("nan")

@@ -133,10 +133,11 @@ SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for alg
 #: fraction, counted among the NSR phase's states under the outlier fence of D (``nsr_outlier_fence``: those where
 #: the experts interfere most, the grid maps' doorway, are never routed), the early phase, half the training
 #: episodes the team's own, the margin (without its Q-filter), the executed bootstrap; ``_no_margin`` without the
-#: margin, which held Pac-Man's team at its experts' level.
+#: margin, which held Pac-Man's team at its experts' level; ``_auto_margin`` with the margin of each expert's own
+#: lead at the state (``expert_margin="auto"``) instead of DQfD's 0.8 reward units.
 SCALE_FREE_FENCE = {**SCALE_FREE_Q_FILTER, "nsr_outlier_fence": 3.0, "imitation_q_filter": False}
 FENCE = {f"{algo}_fence{suffix}": (algo, {**SCALE_FREE_FENCE, **extra}) for algo in ("nsr_vdn", "nsr_qmix")
-         for suffix, extra in (("", {}), ("_no_margin", {"imitation_coef": 0.0}))}  # fmt: skip
+         for suffix, extra in (("", {}), ("_no_margin", {"imitation_coef": 0.0}), ("_auto_margin", {"expert_margin": "auto"}))}  # fmt: skip
 
 #: Issue 30's handover by the team's own critic (``nsr_handover="critic"``): the router routes only where, besides
 #: ``D <= tau``, the team's target critic agrees with the expert, and the critic starts from the experts
