@@ -14,12 +14,11 @@ One row per run is appended to ``<out>/results.csv`` as it ends; a rerun skips t
 from __future__ import annotations
 
 import argparse
-import csv
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from probe_rows import run_missing_rows
 from zoo.benchmark import CRITIC_HANDOVER, CRITIC_HANDOVER_LEAD, SCALE_FREE_Q_FILTER
 from zoo.runs import EVAL_SEED_OFFSET
 
@@ -156,24 +155,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/deadlock"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / "results.csv"
-    done = set()
-    if path.is_file():
-        with open(path) as f:
-            done = {(r["variant"], int(r["seed"]), int(r["steps"])) for r in csv.DictReader(f)}
-    todo = [(v, s) for v in args.variants for s in args.seeds if (v, s, args.steps) not in done]
-    with ProcessPoolExecutor(args.workers) as pool:
-        futures = [pool.submit(run, v, s, args.steps, args.check_every) for v, s in todo]
-        for future in futures:
-            row = future.result()
-            new = not path.is_file()
-            with open(path, "a", newline="") as f:
-                writer = csv.DictWriter(f, COLUMNS)
-                if new:
-                    writer.writeheader()
-                writer.writerow(row)
-            print(row, flush=True)
-
+    runs = [(v, s, args.steps, args.check_every) for v in args.variants for s in args.seeds]
+    run_missing_rows(args.out / "results.csv", COLUMNS, ("variant", "seed", "steps"), runs, run, args.workers)
 
 if __name__ == "__main__":
     main()

@@ -17,11 +17,11 @@ A rerun skips the rows already there.
 from __future__ import annotations
 
 import argparse
-import csv
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
+from probe_rows import run_missing_rows
 
 QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9, 0.99)
 COLUMNS = ("task", "seed", "phase_steps", "states", *(f"q{round(100 * q)}" for q in QUANTILES), "above_2", "tau_1",
@@ -71,24 +71,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/distance"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / "results.csv"
-    done = set()
-    if path.is_file():
-        with open(path) as f:
-            done = {(r["task"], int(r["seed"])) for r in csv.DictReader(f)}
-    todo = [(t, s) for t in args.tasks for s in args.seeds if (t, s) not in done]
-    with ProcessPoolExecutor(args.workers) as pool:
-        futures = [pool.submit(run, t, s, args.out) for t, s in todo]
-        for future in futures:
-            row = future.result()
-            new = not path.is_file()
-            with open(path, "a", newline="") as f:
-                writer = csv.DictWriter(f, COLUMNS)
-                if new:
-                    writer.writeheader()
-                writer.writerow(row)
-            print(row, flush=True)
-
+    runs = [(t, s, args.out) for t in args.tasks for s in args.seeds]
+    run_missing_rows(args.out / "results.csv", COLUMNS, ("task", "seed"), runs, run, args.workers)
 
 if __name__ == "__main__":
     main()
