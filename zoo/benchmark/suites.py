@@ -138,6 +138,10 @@ SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for alg
 SCALE_FREE_FENCE = {**SCALE_FREE_Q_FILTER, "nsr_outlier_fence": 3.0, "imitation_q_filter": False}
 FENCE = {f"{algo}_fence{suffix}": (algo, {**SCALE_FREE_FENCE, **extra}) for algo in ("nsr_vdn", "nsr_qmix")
          for suffix, extra in (("", {}), ("_no_margin", {"imitation_coef": 0.0}), ("_auto_margin", {"expert_margin": "auto"}))}  # fmt: skip
+#: Pac-Man's yaml entries as they ship: the recipe without the margin and without the fence, each measured better
+#: there than with it.
+PACMAN_ENTRY = {**SCALE_FREE_FENCE, "imitation_coef": 0.0, "nsr_outlier_fence": None}
+PACMAN_ENTRIES = {f"{algo}_pacman_entry": (algo, PACMAN_ENTRY) for algo in ("nsr_vdn", "nsr_qmix")}
 
 #: Issue 30's handover by the team's own critic (``nsr_handover="critic"``): the router routes only where, besides
 #: ``D <= tau``, the team's target critic agrees with the expert, and the critic starts from the experts
@@ -167,7 +171,7 @@ SUITES: dict[str, tuple[Experiment, ...]] = {
         Experiment("predator_prey", "Handing control over (issue 18)", "PredatorPrey-v0", 100_000, 10,
                    {**handover_variants(7.0), **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE}),
         Experiment("pacman", "Handing control over (issue 18)", "PacMan-v0", 100_000, 10,
-                   {**handover_variants(1.0), **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE}, speed_goal=1.0),
+                   {**handover_variants(1.0), **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE, **PACMAN_ENTRIES}, speed_goal=1.0),
         # The grid worlds' shipped NSR learners, whose phase ends early, with their teams alone evaluated too.
         Experiment("grid_map1", "Handing control over (issue 18)", "GridWorldMap1-v0", 100_000, 1,
                    {**EARLY_NSR_PHASE, **SCALE_FREE, **CRITIC_HANDOVERS, **FENCE}, speed_goal=3.0),
