@@ -10,6 +10,7 @@ import pytest
 
 from zoo import benchmark
 from zoo.benchmark import Curves, Experiment
+from zoo.hyperparams import load_entry
 from zoo.runs import shipped_run, team_returns
 
 
@@ -285,7 +286,7 @@ def test_metrics_table_compares_each_transfer_learner_with_its_plain_one():
 def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
     jobs = benchmark.plan(benchmark.SUITES["handover"], 1, "full", tmp_path, algos=["nsr_qmix"])
     overrides = {(job.experiment, job.label): job.overrides for job in jobs}
-    assert len(jobs) == 52 and {job.algo for job in jobs} == {"nsr_qmix"}
+    assert len(jobs) == 57 and {job.algo for job in jobs} == {"nsr_qmix"}
     # Each NSR run starts from the paper's NSR-VFT, on the entry as it was when the suite was measured.
     start = {e.name: e.nsr_start("nsr_qmix") for e in benchmark.SUITES["handover"]}
     assert start["grid_map1"] == {"nsr_tau": 1.0, **benchmark.PAPER_NSR_VFT}
@@ -302,6 +303,13 @@ def test_the_handover_suite_plans_each_way_of_handing_over(tmp_path):
         fenced, bare = overrides[experiment, "nsr_qmix_fence"], overrides[experiment, "nsr_qmix_fence_no_margin"]
         assert fenced == {**start[experiment], **benchmark.SCALE_FREE_FENCE, "n_timesteps": fenced["n_timesteps"]}
         assert fenced["nsr_outlier_fence"] == 3.0 and not fenced["imitation_q_filter"] and bare["imitation_coef"] == 0.0
+        assert overrides[experiment, "nsr_qmix_fence_auto_margin"] == {**fenced, "expert_margin": "auto"}
+    # Pac-Man's entries as they ship: every NSR key the yaml's, nothing of the entry as it was measured before.
+    shipped = load_entry("nsr_qmix", "PacMan-v0")
+    pacman_entry = overrides["pacman", "nsr_qmix_pacman_entry"]
+    assert {key: pacman_entry[key] for key in benchmark.PACMAN_ENTRY if key in shipped} == {
+        key: shipped[key] for key in benchmark.PACMAN_ENTRY if key in shipped}
+    assert pacman_entry["nsr_outlier_fence"] is None and pacman_entry["nsr_bootstrap"] == "executed"
     assert overrides["grid_map2", "nsr_qmix_early"] == {**start["grid_map2"], "nsr_patience": 2, "n_timesteps": 200_000}
     assert overrides["grid_map1", "nsr_qmix_early_imitation"]["imitation_coef"] == 1.0
     assert overrides["grid_map1", "nsr_qmix_early_imitation_team_envs"] == {
