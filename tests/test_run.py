@@ -7,6 +7,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_nsr  # noqa: F401  (registers the ids)
@@ -129,3 +130,24 @@ def test_predict_gives_one_valid_joint_action_per_observation(model_class: type[
     exploring, _ = model.predict(batch, deterministic=False)
     assert_valid_joint_actions(model, exploring, 10)
     assert not np.array_equal(exploring, greedy)
+
+
+class GlobalGeneratorDraws(BaseCallback):
+    """Draws from numpy's and torch's global generators at every env step, as another run in the process would."""
+
+    def _on_step(self) -> bool:
+        np.random.rand(3)
+        th.rand(3)
+        return True
+
+
+@pytest.mark.parametrize("model_class", MODEL_LIST)
+def test_a_run_draws_only_from_its_own_streams(model_class: type[ValueDecomposition]) -> None:
+    # Issue 32's seed batch needs each seed's run to be its own: the same seed learns the same, whatever else draws
+    # from the global generators meanwhile. Exploration stays on (a final epsilon of 0.5) to draw at every step.
+    def trained(callback: BaseCallback | None) -> th.Tensor:
+        model = model_class("MlpPolicy", make_env(model_class), **small_kwargs(model_class, exploration_final_eps=0.5))
+        model.learn(TOTAL_STEPS, callback=callback)
+        return model.policy.flat_parameters.flat.detach().clone()
+
+    assert th.equal(trained(None), trained(GlobalGeneratorDraws()))

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_nsr  # noqa: F401  (registers the ids)
@@ -28,6 +28,7 @@ from learners import (
     small_kwargs,
 )  # fmt: skip
 from sb3_nsr import NSRVDN, QMIX, VDN
+from sb3_nsr.common.buffers import SeededDictReplayBuffer
 from sb3_nsr.common.value_decomposition import ValueDecomposition
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, RoutedDictReplayBuffer
 
@@ -45,11 +46,11 @@ SAVED_ARGUMENTS: dict[type, dict[str, Any]] = {
 BUFFER_ARRAYS = {"observations.obs", "observations.state", "next_observations.obs", "next_observations.state", "actions",
                  "rewards", "dones", "timeouts"}  # fmt: skip
 BUFFER_CASES = [
-    *(pytest.param(model_class, {}, DictReplayBuffer, set(), id=model_class.__name__) for model_class in [VDN, QMIX]),
+    *(pytest.param(model_class, {}, SeededDictReplayBuffer, set(), id=model_class.__name__) for model_class in [VDN, QMIX]),
     *(pytest.param(model_class, {}, ExpertQDictReplayBuffer, {"expert_q_values"}, id=model_class.__name__)
       for model_class in DVFT_LEARNERS),
     # The paper's NSR-VFT (greedy target, no imitation) needs nothing of the routing stored.
-    *(pytest.param(model_class, dict(nsr_bootstrap="greedy", imitation_coef=0.0), DictReplayBuffer, set(), id=f"{model_class.__name__}-paper")
+    *(pytest.param(model_class, dict(nsr_bootstrap="greedy", imitation_coef=0.0), SeededDictReplayBuffer, set(), id=f"{model_class.__name__}-paper")
       for model_class in NSR_LEARNERS),
     *(pytest.param(model_class, {}, RoutedDictReplayBuffer, {"routed", "next_routed", "next_expert_actions", "expert_leads"}, id=model_class.__name__)
       for model_class in NSR_LEARNERS),
@@ -197,6 +198,7 @@ def test_replay_buffer_round_trip(
     other = model_class("MlpPolicy", make_env(model_class), **small_kwargs(model_class, **overrides))
     other.load_replay_buffer(tmp_path / "buffer.pkl")
     assert type(model.replay_buffer) is type(other.replay_buffer) is buffer_class
+    assert other.replay_buffer.rng is other.np_random  # the loaded buffer samples from the learner's own stream
     assert other.replay_buffer.size() == model.replay_buffer.size() > 0
     expected, loaded = stored_arrays(model.replay_buffer), stored_arrays(other.replay_buffer)
     assert expected.keys() == loaded.keys() == BUFFER_ARRAYS | extra_arrays

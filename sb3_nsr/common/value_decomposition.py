@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import io
+import pathlib
 import warnings
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
@@ -16,6 +18,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule, polyak_update
 from torch.nn import functional as F
 
+from sb3_nsr.common.buffers import SeededDictReplayBuffer
 from sb3_nsr.common.policies import TeamQNetwork, TeamQPolicy, check_team_spaces
 from sb3_nsr.common.ranges import check_ranges
 from wrappers.info_keys import EXECUTED_ACTION
@@ -50,7 +53,8 @@ class ValueDecomposition(OffPolicyAlgorithm):
         unit like ``(5, "step")`` or ``(2, "episode")``.
     :param gradient_steps: how many gradient steps to do after each rollout (see ``train_freq``).
         Set to ``-1`` means to do as many gradient steps as steps done in the environment during the rollout.
-    :param replay_buffer_class: replay buffer class to use; ``None`` selects SB3's ``DictReplayBuffer``
+    :param replay_buffer_class: replay buffer class to use; ``None`` selects :class:`sb3_nsr.common.buffers.SeededDictReplayBuffer`,
+        SB3's ``DictReplayBuffer`` sampling from the learner's own generator
     :param replay_buffer_kwargs: keyword arguments to pass to the replay buffer on creation
     :param optimize_memory_usage: not available with ``Dict`` observations (SB3's ``DictReplayBuffer``)
     :param target_update_interval: update the target network every ``target_update_interval`` environment steps
@@ -133,7 +137,7 @@ class ValueDecomposition(OffPolicyAlgorithm):
             train_freq,
             gradient_steps,
             action_noise=None,
-            replay_buffer_class=replay_buffer_class or DictReplayBuffer,
+            replay_buffer_class=replay_buffer_class or SeededDictReplayBuffer,
             replay_buffer_kwargs=replay_buffer_kwargs,
             optimize_memory_usage=optimize_memory_usage,
             policy_kwargs=policy_kwargs,
@@ -156,6 +160,7 @@ class ValueDecomposition(OffPolicyAlgorithm):
         self.double_q = double_q
         self.loss = loss
         self.exploration_rate = 0.0
+        self.np_random = np.random.RandomState(seed)
 
         if _init_setup_model:
             self._setup_model()
@@ -163,6 +168,7 @@ class ValueDecomposition(OffPolicyAlgorithm):
     def _setup_model(self) -> None:
         check_team_spaces(self.observation_space, self.action_space)
         super()._setup_model()
+        self._share_own_stream()
         self._create_aliases()
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps,
@@ -176,6 +182,28 @@ class ValueDecomposition(OffPolicyAlgorithm):
                 "therefore the target network will be updated after each call to env.step() "
                 f"which corresponds to {self.n_envs} steps."
             )
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """SB3's seeding (the global generators, which the networks' initialisation reads, the action space and the
+        envs), and the run's own stream, from which exploration and the replay buffer's minibatches draw."""
+        super().set_random_seed(seed)
+        self._seed_own_stream(seed)
+
+    def _seed_own_stream(self, seed: int | None) -> None:
+        # Learning never reads numpy's global generator, so that runs sharing a process (issue 32's seed batch) do
+        # not depend on one another. The stream is the legacy one that np.random.seed(seed) seeded before, shared by
+        # exploration and sampling in the order they drew from it then: a run learns exactly as it did.
+        self.np_random = np.random.RandomState(seed)
+        self._share_own_stream()
+
+    def _share_own_stream(self) -> None:
+        # A buffer of another class than ours samples from the global generator still.
+        if isinstance(self.replay_buffer, SeededDictReplayBuffer):
+            self.replay_buffer.rng = self.np_random
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        super().load_replay_buffer(path, truncate_last_traj)
+        self._share_own_stream()
 
     def _create_aliases(self) -> None:
         self.q_net = self.policy.q_net
@@ -277,9 +305,9 @@ class ValueDecomposition(OffPolicyAlgorithm):
         actions, state = self.policy.predict(observation, state, episode_start, deterministic)
         if deterministic or self.exploration_rate == 0:
             return actions, state
-        explore = np.random.rand(*actions.shape) < self.exploration_rate
+        explore = self.np_random.random_sample(actions.shape) < self.exploration_rate
         if explore.any():
-            random_actions = (np.random.rand(*actions.shape) * self.action_space.nvec).astype(actions.dtype)
+            random_actions = (self.np_random.random_sample(actions.shape) * self.action_space.nvec).astype(actions.dtype)
             actions = np.where(explore, random_actions, actions)
         return actions, state
 
@@ -326,7 +354,8 @@ class ValueDecomposition(OffPolicyAlgorithm):
         super().set_parameters(params, exact_match, device)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "q_net", "q_net_target"]
+        # The run's own stream starts again from its seed on load, as SB3's global ones do.
+        return [*super()._excluded_save_params(), "q_net", "q_net_target", "np_random"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

@@ -8,10 +8,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_nsr.common.buffers import SeededDictReplayBuffer
 from wrappers.info_keys import EXPERT_LEAD, EXPERT_Q_EXECUTED, NEXT_EXPERT_ACTION, NEXT_ROUTED, ROUTED
 
 
@@ -24,31 +24,7 @@ class ExpertQReplayBufferSamples(NamedTuple):
     expert_q_values: th.Tensor  # (batch, n_agents), NaN where no expert acted
 
 
-class IndexedDictReplayBuffer(DictReplayBuffer):
-    """SB3's ``DictReplayBuffer`` whose samples can be drawn at given indices, so that subclasses can read their
-    own per-transition arrays at the same draw."""
-
-    def draw_indices(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
-        upper_bound = self.buffer_size if self.full else self.pos
-        return np.random.randint(0, upper_bound, size=batch_size), np.random.randint(0, self.n_envs, size=batch_size)
-
-    def samples_at(self, batch_indices: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> DictReplayBufferSamples:
-        def observations(storage: dict[str, np.ndarray]) -> dict[str, th.Tensor]:
-            raw = {key: value[batch_indices, env_indices] for key, value in storage.items()}
-            return {key: self.to_torch(value) for key, value in self._normalize_obs(raw, env).items()}
-
-        # SB3's convention: a time-limit truncation is not a termination (the target bootstraps through it).
-        dones = self.dones[batch_indices, env_indices] * (1 - self.timeouts[batch_indices, env_indices])
-        return DictReplayBufferSamples(
-            observations=observations(self.observations),
-            actions=self.to_torch(self.actions[batch_indices, env_indices].reshape(len(batch_indices), -1)),
-            next_observations=observations(self.next_observations),
-            dones=self.to_torch(dones.reshape(-1, 1)),
-            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_indices, env_indices].reshape(-1, 1), env)),
-        )
-
-
-class ExpertQDictReplayBuffer(IndexedDictReplayBuffer):
+class ExpertQDictReplayBuffer(SeededDictReplayBuffer):
     """
     SB3's ``DictReplayBuffer`` plus, per transition, the experts' q-values of the executed joint action
     (``info["expert_q_executed"]``; NaN when the info has none).
@@ -85,7 +61,7 @@ class RoutedReplayBufferSamples(NamedTuple):
     expert_leads: th.Tensor  # (batch, n_agents), how far each expert's greedy action led its next best; 0 if unknown
 
 
-class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
+class RoutedDictReplayBuffer(SeededDictReplayBuffer):
     """
     SB3's ``DictReplayBuffer`` plus, per transition, the router's decisions: at the state the action was taken
     in (``info["routed"]``, and ``info["expert_lead"]``: by how much each expert preferred its action) and at the
@@ -108,7 +84,7 @@ class RoutedDictReplayBuffer(IndexedDictReplayBuffer):
         super().add(obs, next_obs, action, reward, done, infos)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
+        super().__setstate__(state)
         if "routed" not in state:  # a buffer saved before the routed flags were kept: none of its steps counts as routed
             self.routed = np.zeros_like(self.next_routed)
         if "expert_leads" not in state:  # nor the experts' leads: a margin of "auto" is 0 on its steps
