@@ -41,9 +41,11 @@ CORRIDOR_ID = "DeadlockCorridor-v0"
 #: The rows of ``results_exploration_from_step_0.csv`` were measured before the team's exploration schedule began
 #: at the NSR phase's end (the NSR learners' exploration then ran from step 0).
 #: The classes' handover defaults when the rows above were measured (before the one default of 2026-12-22): every
-#: variant starts from them, so that a row keeps its meaning; ``nsr_qmix_one_default`` is the classes' defaults now,
-#: ``_no_margin`` the same without the margin (Pac-Man's entry), ``_auto_margin`` with the margin of each expert's own lead.
-DEFAULTS_AS_MEASURED = {"nsr_tau": 1.0, "nsr_routed_fraction": None, "nsr_outlier_fence": None, "nsr_team_fraction": 0.0}
+#: variant starts from them, so that a row keeps its meaning; ``nsr_qmix_one_default`` is the one default as first
+#: measured, with DQfD's margin of 0.8, ``_no_margin`` the same without the margin (Pac-Man's entry),
+#: ``_auto_margin`` with the margin of each expert's own lead: the classes' defaults now.
+DEFAULTS_AS_MEASURED = {"nsr_tau": 1.0, "nsr_routed_fraction": None, "nsr_outlier_fence": None, "nsr_team_fraction": 0.0,
+                        "expert_margin": 0.8}  # fmt: skip
 ROUTE_NOTHING = {"nsr_tau": 0.0}
 NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_default": {},
@@ -60,7 +62,7 @@ NSR_VARIANTS: dict[str, dict] = {
     "nsr_qmix_handover_critic_lead": CRITIC_HANDOVER_LEAD,
     "nsr_qmix_scale_free_q_filter": {"scale_free": True},
     "nsr_qmix_scale_free_q_filter_long_exploration": {"scale_free": True, "exploration_fraction": 0.6},
-    "nsr_qmix_one_default": {"one_default": True},
+    "nsr_qmix_one_default": {"one_default": True, "expert_margin": 0.8},
     "nsr_qmix_one_default_no_margin": {"one_default": True, "imitation_coef": 0.0},
     "nsr_qmix_one_default_auto_margin": {"one_default": True, "expert_margin": "auto"},
 }

@@ -13,9 +13,10 @@
 #   the experts interfere most, the grid maps' doorway, are never routed) and nsr_routed_fraction: lin_1.2 (every
 #   state under the fence routed for the first sixth of the budget, then fewer, down to none);
 # - nsr_team_fraction: 0.5 (half the training episodes after the NSR phase run by the team alone, with any n_envs);
-# - imitation_coef: 1.0 (DQfD's margin on the routed steps; expert_margin 0.8), but 0.0 on PacMan-v0, measured
-#   better there: with the margin the team alone stays at its experts' level; and no fence on PacMan-v0, measured
-#   better there too (nsr_outlier_fence: null, below);
+# - imitation_coef: 1.0 (DQfD's margin on the routed steps) with expert_margin: auto (each expert's own lead at the
+#   state, its top q-value minus its second, instead of DQfD's 0.8 reward units), but imitation_coef 0.0 on
+#   PacMan-v0, measured better there: with the margin the team alone stays at its experts' level; and no fence
+#   on PacMan-v0, measured better there too (nsr_outlier_fence: null, below);
 # - the NSR phase that ends once its held-out loss stops improving (nsr_patience: 2, nsr_check_freq: 1000,
 #   nsr_steps: 10000 its cap; null: the paper's fixed phase), n_step: 1, delta: 0.8, the bootstrapped NSR target,
 #   the joint routing rule and nsr_bootstrap: executed (measured choices, BENCHMARKS.md).
@@ -48,6 +49,7 @@ default:
   routing_rule: joint
   nsr_bootstrap: executed
   imitation_coef: 1.0
+  expert_margin: auto
 
 GridWorldMap1-v0:
   n_envs: 4
@@ -76,6 +78,7 @@ GridWorldMap1-v0:
   routing_rule: joint
   nsr_bootstrap: executed
   imitation_coef: 1.0
+  expert_margin: auto
 
 GridWorldMap2-v0:
   n_envs: 4
@@ -104,6 +107,7 @@ GridWorldMap2-v0:
   routing_rule: joint
   nsr_bootstrap: executed
   imitation_coef: 1.0
+  expert_margin: auto
 
 # Captures are rare under random actions: frequent target updates and a long exploration phase let the few
 # early captures reach the chase (BENCHMARKS.md, "VDN and QMIX learn").
@@ -133,6 +137,7 @@ PredatorPrey-v0:
   routing_rule: joint
   nsr_bootstrap: executed
   imitation_coef: 1.0
+  expert_margin: auto
 
 # qmix.yml has no PacMan-v0 entry: its default one.
 PacMan-v0:
@@ -164,3 +169,4 @@ PacMan-v0:
   routing_rule: joint
   nsr_bootstrap: executed
   imitation_coef: 0.0
+  expert_margin: auto

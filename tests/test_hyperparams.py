@@ -205,7 +205,7 @@ def test_a_study_of_tau_routes_by_the_sampled_tau(algo, env_id):
     shipped = shipped_run(algo, env_id, 0)
     assert shipped.model.nsr_tau == "auto" and shipped.model.nsr_routed_fraction(0.9) == pytest.approx(1.08)
     assert shipped.model.nsr_outlier_fence == (None if env_id == "PacMan-v0" else 3.0) and shipped.model.nsr_team_fraction == 0.5
-    assert shipped.model.imitation_coef == (0.0 if env_id == "PacMan-v0" else 1.0)
+    assert shipped.model.imitation_coef == (0.0 if env_id == "PacMan-v0" else 1.0) and shipped.model.expert_margin == "auto"
     sampled = ALGOS[algo].sampler(optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask())
     model = shipped_run(algo, env_id, 0, {**sampled, "buffer_size": 1_000}).model
     assert model.nsr_tau == sampled["nsr_tau"] and model.current_nsr_tau == sampled["nsr_tau"]

@@ -751,7 +751,7 @@ def test_q_filter_and_the_filtered_margin_by_hand():
 
 def test_the_q_filtered_margin_lets_go_where_the_critic_prefers_another_action():
     model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, nsr_team_fraction=0.0, seed=0, nsr_bootstrap="greedy",
-                   imitation_coef=1.0, imitation_q_filter=True, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
+                   imitation_coef=1.0, imitation_q_filter=True, expert_margin=0.8, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
                    **dict(SMALL, learning_starts=100))  # fmt: skip
     model.learn(300)
     th.manual_seed(0)
@@ -825,7 +825,7 @@ def test_a_decaying_imitation_coef_weighs_the_margin_by_its_value_now():
     from sb3_nsr.transfer.handover import large_margin_loss
 
     model = NSRVDN("MlpPolicy", routed_vec_env(), nsr_tau=1e9, nsr_steps=100, seed=0, nsr_bootstrap="greedy",
-                   imitation_coef=LinearSchedule(1.0, 0.0, 1.0), nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
+                   imitation_coef=LinearSchedule(1.0, 0.0, 1.0), expert_margin=0.8, nsr_kwargs=dict(n_epochs=2, net_arch=[8]),
                    **dict(SMALL, learning_starts=100))  # fmt: skip
     assert isinstance(model.replay_buffer, RoutedDictReplayBuffer)  # a schedule imitates: it needs the flags
     model.learn(300)

@@ -89,8 +89,9 @@ class NSRValueTransfer(RoutedTeam):
         :class:`sb3_nsr.transfer.buffers.RoutedDictReplayBuffer`, the default then) or ``"greedy"`` (the paper's:
         the team's own greedy action), which on the grid worlds learns a loop between routed and learned cells
     :param imitation_coef: weight of DQfD's margin on the routed steps (an extension; 0 is the paper's)
-    :param expert_margin: the margin by which the expert's action must lead the others: in reward units (DQfD's 0.8),
-        or ``"auto"``, each expert's own lead at the state (no unit: it scales with the task's rewards)
+    :param expert_margin: the margin by which the expert's action must lead the others: ``"auto"`` (the default, an
+        extension), each expert's own lead at the state, which scales with the task's rewards, or a number in reward
+        units (DQfD's 0.8)
     :param imitation_q_filter: the margin only where the team's own critic agrees with the expert (Nair et al. 2018)
     :param nsr_patience: the NSR phase ends once its held-out loss has not improved for this many checks in a
         row (an extension, :class:`sb3_nsr.transfer.nsr_phase.NSRPhase`; ``None`` for the paper's fixed phase of
@@ -163,7 +164,7 @@ class NSRValueTransfer(RoutedTeam):
         nsr_reset_options: dict[str, Any] | None = None,
         nsr_bootstrap: str = "executed",
         imitation_coef: float | Schedule = 1.0,
-        expert_margin: float | str = 0.8,
+        expert_margin: float | str = "auto",
         imitation_q_filter: bool = False,
         nsr_routed_fraction: float | Schedule | None = HELD_FRACTION,
         nsr_outlier_fence: float | None = OUTLIER_FENCE,

@@ -14,9 +14,10 @@ BASELINE = {algo: family[0] for family in FAMILIES.values() for algo in family}
 PAPER_TAUS = (2.0, 3.0, 5.0, 7.0)
 #: The paper's NSR-VFT: a fixed tau and NSR phase, no margin on the routed steps, every env routed. Every NSR run
 #: of a suite starts from it (:attr:`Experiment.nsr_base`), ``-params`` and then its label's own keys on top, so
-#: that a label means what it measured whatever a yaml entry ships.
+#: that a label means what it measured whatever a yaml entry ships; a label that turns the margin on takes DQfD's 0.8,
+#: with which every such label was measured before ``"auto"`` became the default.
 PAPER_NSR_VFT = {"nsr_routed_fraction": None, "nsr_outlier_fence": None, "imitation_coef": 0.0, "nsr_patience": None,
-                 "nsr_team_fraction": 0.0}  # fmt: skip
+                 "nsr_team_fraction": 0.0, "expert_margin": 0.8}  # fmt: skip
 #: What the NSR entries held, for the keys the one default changed (2026-12-22), when the paper and handover suites'
 #: rows were measured: their NSR runs start from it (:attr:`Experiment.as_measured`), so a label keeps its meaning.
 ENTRIES_AS_MEASURED: dict[tuple[str, str], dict[str, Any]] = {
@@ -126,7 +127,7 @@ EARLY_NSR_PHASE = {
 #: half the training episodes the team's own, and the margin only where the team's own critic values the
 #: expert's action best (the Q-filter), with the classes' executed bootstrap.
 SCALE_FREE_Q_FILTER = {"nsr_tau": "auto", "nsr_routed_fraction": "lin_1.2", "nsr_patience": 2, "nsr_team_fraction": 0.5,
-                       "imitation_coef": 1.0, "imitation_q_filter": True, "nsr_bootstrap": "executed"}  # fmt: skip
+                       "imitation_coef": 1.0, "imitation_q_filter": True, "nsr_bootstrap": "executed", "expert_margin": 0.8}  # fmt: skip
 SCALE_FREE = {f"{algo}_scale_free_q_filter": (algo, SCALE_FREE_Q_FILTER) for algo in ("nsr_vdn", "nsr_qmix")}
 
 #: Issue 30's candidate of one default with no parameter in reward units: SCALE_FREE_Q_FILTER's held and decaying
@@ -140,7 +141,7 @@ FENCE = {f"{algo}_fence{suffix}": (algo, {**SCALE_FREE_FENCE, **extra}) for algo
          for suffix, extra in (("", {}), ("_no_margin", {"imitation_coef": 0.0}), ("_auto_margin", {"expert_margin": "auto"}))}  # fmt: skip
 #: Pac-Man's yaml entries as they ship: the recipe without the margin and without the fence, each measured better
 #: there than with it.
-PACMAN_ENTRY = {**SCALE_FREE_FENCE, "imitation_coef": 0.0, "nsr_outlier_fence": None}
+PACMAN_ENTRY = {**SCALE_FREE_FENCE, "imitation_coef": 0.0, "nsr_outlier_fence": None, "expert_margin": "auto"}
 PACMAN_ENTRIES = {f"{algo}_pacman_entry": (algo, PACMAN_ENTRY) for algo in ("nsr_vdn", "nsr_qmix")}
 
 #: Issue 30's handover by the team's own critic (``nsr_handover="critic"``): the router routes only where, besides
@@ -150,7 +151,7 @@ PACMAN_ENTRIES = {f"{algo}_pacman_entry": (algo, PACMAN_ENTRY) for algo in ("nsr
 #: (``nsr_distil_target="lead"``), so that the team's values stay its own; on the deadlock corridor it solved 4 of
 #: 5 seeds where the distilled values solved 2 (``benchmarks/deadlock_probe.py``).
 CRITIC_HANDOVER = {"nsr_handover": "critic", "nsr_distil_steps": 10_000, "imitation_coef": 0.0, "nsr_patience": 2,
-                   "nsr_team_fraction": 0.5, "nsr_bootstrap": "executed"}  # fmt: skip
+                   "nsr_team_fraction": 0.5, "nsr_bootstrap": "executed", "expert_margin": 0.8}  # fmt: skip
 CRITIC_HANDOVER_LEAD = {**CRITIC_HANDOVER, "nsr_distil_target": "lead"}
 CRITIC_HANDOVERS = {f"{algo}_handover_critic_lead": (algo, CRITIC_HANDOVER_LEAD) for algo in ("nsr_vdn", "nsr_qmix")}
 
