@@ -17,9 +17,8 @@ class SeededDictReplayBuffer(DictReplayBuffer):
     a run's sampling does not depend on what else draws from that generator in its process (several seeds side by
     side, issue 32); the learner hands it its own stream. It draws what SB3's ``sample`` draws, in the same order, so
     a learner whose stream is seeded as ``np.random.seed`` seeded the global one samples the same minibatches as
-    before. Its draw is split in two, the indices
-    (:meth:`draw_indices`) and the samples there (:meth:`samples_at`), so that a subclass reads its own
-    per-transition arrays at the same draw.
+    before. Its draw is split in two, the indices (:meth:`draw_indices`) and the samples there (:meth:`samples_at`),
+    so that a subclass reads its own per-transition arrays at the same draw.
     """
 
     def __init__(self, buffer_size: int, observation_space, action_space, *args: Any, **kwargs: Any) -> None:
