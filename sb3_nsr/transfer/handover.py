@@ -176,7 +176,8 @@ class Handover:
         extension; 0 for none
     :param distil_target: (``nsr_distil_target``) what the team's agent networks are fitted to: ``"values"``, the
         experts' q-values of every action, or ``"lead"``, only their greedy actions' lead by ``expert_margin``
-        (DQfD's margin; with ``"auto"``, the experts' own lead at each state), so that the team's greedy actions are the experts' while its values stay its own
+        (DQfD's margin; with ``"auto"``, the experts' own lead at each state), so that the team's greedy actions are
+        the experts' while its values stay its own
     :param outlier_fence: (``nsr_outlier_fence``) with ``nsr_tau="auto"`` (unused otherwise), an extension: the NSR phase's states
         whose D lies above :func:`outlier_fence` of this many robust standard deviations of D are never routed, those
         where the experts interfere most (the grid maps' doorway, where they deadlock); tau is the fence, or with
@@ -370,7 +371,8 @@ class ExpertValueDistillation:
         known = ~th.isnan(targets)
         targets = targets.nan_to_num()
         greedy, active = targets.argmax(dim=2), known.all(dim=2).float()
-        margins = th.as_tensor(action_lead(targets.cpu().numpy()), device=device) if margin == AUTO else margin
+        margins = (th.as_tensor(action_lead(targets.cpu().numpy()), device=device) if margin == AUTO
+                   else th.full(greedy.shape, float(margin), device=device))  # fmt: skip
         generator = th.Generator(device=device)
         if seed is not None:
             generator.manual_seed(seed)
@@ -381,7 +383,7 @@ class ExpertValueDistillation:
             if target == VALUES:
                 loss = (((values - targets[batch]) * known[batch]) ** 2).sum() / known[batch].sum().clamp(min=1)
             else:
-                loss = large_margin_loss(values, greedy[batch], active[batch], margins[batch] if margin == AUTO else margins)
+                loss = large_margin_loss(values, greedy[batch], active[batch], margins[batch])
             gradient_step(loss)
             losses.append(loss.item())
         return float(np.mean(losses[-100:])) if losses else float("nan")
