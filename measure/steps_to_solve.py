@@ -1,7 +1,7 @@
 """How many env steps each learner needs to solve a team task, transfer phases included.
 
     python -m measure.steps_to_solve [--env GridWorldMap1-v0] [--algos vdn qmix nsr_vdn nsr_qmix] [--seeds 0 1 2]
-                                 [--workers 2] [--out benchmarks/steps_to_solve_<env>] [-params k:v ...]
+                                 [--workers 2] [--seed-batch K] [--out benchmarks/steps_to_solve_<env>] [-params k:v ...]
                                  [--team-alone] [--expert-dir DIR] [--gym-packages mymodule] [--layout map.txt]
 
 Every run uses its algorithm's shipped entry of ``hyperparams/<algo>.yml`` (``-params`` overrides, for all
@@ -11,7 +11,8 @@ goals, no collision: 20); the grid worlds and the greedy policy are deterministi
 transfer learners are evaluated as they act: the team under the router, with their experts and NSR networks;
 with ``--team-alone`` the NSR learners' team is evaluated on its own instead (router off: what a user deploying
 it without the experts gets), and a run stops only once the team alone solves the task.
-Runs go in separate processes, ``--workers`` at a time; each finished run is appended to ``<out>.csv`` at
+Runs go in separate processes, ``--workers`` at a time (with ``--seed-batch K``, up to K seeds of an algorithm
+in one process, as one seed batch); each finished run is appended to ``<out>.csv`` at
 once (a rerun skips the runs already there), and the end writes ``<out>.png`` and prints the table.
 """
 
@@ -25,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds", "nsr_phase_steps", "evaluated"]
+FIELDS = ["env", "algo", "seed", "solved", "steps", "budget", "routed_fraction", "seconds", "nsr_phase_steps", "evaluated",
+          "seed_batch"]
 
 
 def evaluated(algo: str, team_alone: bool) -> str:
@@ -43,10 +45,18 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
     :param task_modules: the ``--gym-packages`` and ``--layout`` to import first (a fresh worker process knows no id)
     :param team_alone: evaluate an NSR learner's team without its router (others are their team already)
     """
+    return run_seeds(env_id, algo, (seed,), overrides, task_modules, team_alone)[0]
+
+
+def run_seeds(env_id: str, algo: str, seeds: tuple[int, ...], overrides: dict, task_modules: tuple = ((), ()),
+              team_alone: bool = False) -> list[dict]:  # fmt: skip
+    """:func:`run` of several seeds in one process, as one seed batch (:class:`sb3_nsr.common.seed_batch.SeedBatch`):
+    a run that solves the task stops there, the others go on. Returns their CSV rows, with the batch's wall time."""
     import torch as th
     from stable_baselines3.common.callbacks import StopTrainingOnRewardThreshold
 
     from sb3_nsr import team_task
+    from sb3_nsr.common.seed_batch import SeedBatch
     from zoo.callbacks import RoutedEvalCallback, TeamAloneEvalCallback
     from zoo.runs import shipped_run
     from zoo.user_tasks import import_task_modules
@@ -54,26 +64,32 @@ def run(env_id: str, algo: str, seed: int, overrides: dict, task_modules: tuple 
     th.set_num_threads(1)
     import_task_modules(*task_modules)
     solved_threshold = team_task(env_id).solved_threshold
-    shipped = shipped_run(algo, env_id, seed, overrides)
-    model = shipped.model
-    stop = StopTrainingOnRewardThreshold(reward_threshold=solved_threshold)
     seen = evaluated(algo, team_alone)
     evaluation_class = TeamAloneEvalCallback if seen == "team alone" else RoutedEvalCallback
-    evaluation = evaluation_class(shipped.make_eval_env(seed), callback_on_new_best=stop,
-                                  eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1, verbose=0)  # fmt: skip
+    shipped_runs, evaluations = [], []
+    for seed in seeds:
+        shipped = shipped_run(algo, env_id, seed, overrides)
+        shipped_runs.append(shipped)
+        evaluations.append(evaluation_class(shipped.make_eval_env(seed), eval_freq=max(1_000 // shipped.n_envs, 1), n_eval_episodes=1,
+                                            callback_on_new_best=StopTrainingOnRewardThreshold(reward_threshold=solved_threshold),
+                                            verbose=0))  # fmt: skip
+    models = [shipped.model for shipped in shipped_runs]
     start = time.perf_counter()
-    model.learn(shipped.n_timesteps, callback=evaluation)
-    routed = getattr(model, "routed_fraction", float("nan"))
-    return {
+    if len(models) == 1:
+        models[0].learn(shipped_runs[0].n_timesteps, callback=evaluations[0])
+    else:
+        SeedBatch(models).learn(shipped_runs[0].n_timesteps, callback=evaluations)
+    seconds = round(time.perf_counter() - start, 1)
+    return [{
         "env": env_id, "algo": algo, "seed": seed, "solved": evaluation.best_mean_reward >= solved_threshold,
-        "steps": model.num_timesteps, "budget": shipped.n_timesteps, "routed_fraction": round(routed, 3),
-        "seconds": round(time.perf_counter() - start, 1), "nsr_phase_steps": getattr(model, "nsr_phase_steps", ""),
-        "evaluated": seen,
-    }  # fmt: skip
+        "steps": model.num_timesteps, "budget": shipped.n_timesteps,
+        "routed_fraction": round(getattr(model, "routed_fraction", float("nan")), 3), "seconds": seconds,
+        "nsr_phase_steps": getattr(model, "nsr_phase_steps", ""), "evaluated": seen, "seed_batch": len(models),
+    } for seed, model, shipped, evaluation in zip(seeds, models, shipped_runs, evaluations)]  # fmt: skip
 
 
-def _run_job(job: tuple) -> dict:
-    return run(*job)
+def _run_job(job: tuple) -> list[dict]:
+    return run_seeds(*job)
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -128,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--algos", nargs="+", default=["vdn", "qmix", "nsr_vdn", "nsr_qmix"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed-batch", type=int, default=1, metavar="K",
+                        help="train up to K seeds of an algorithm in one process, as one seed batch (sb3_nsr.common.seed_batch)")
     parser.add_argument("--out", type=Path, default=None, help="path without suffix (default benchmarks/steps_to_solve_<env>)")
     parser.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={}, help="overrides k:v")
     parser.add_argument("--team-alone", action="store_true", help="stop when the NSR learners' team alone (router off) solves")
@@ -149,13 +167,15 @@ def main(argv: list[str] | None = None) -> int:
     csv_path, png_path = Path(f"{out}.csv"), Path(f"{out}.png")
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     done = {(r["env"], r["algo"], int(r["seed"]), r["evaluated"]) for r in read_rows(csv_path)}
-    jobs = [(args.env, a, s, args.hyperparams, task_modules, args.team_alone) for s in args.seeds for a in args.algos
-            if (args.env, a, s, evaluated(a, args.team_alone)) not in done]  # fmt: skip
-    print(f"{len(jobs)} runs to go ({len(done)} already in {csv_path})", flush=True)
-    for row in in_fresh_processes(_run_job, jobs, args.workers):
-        append_row(csv_path, row)
-        print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
-              f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
+    todo = {a: [s for s in args.seeds if (args.env, a, s, evaluated(a, args.team_alone)) not in done] for a in args.algos}
+    jobs = [(args.env, a, tuple(seeds[i : i + args.seed_batch]), args.hyperparams, task_modules, args.team_alone)
+            for a, seeds in todo.items() for i in range(0, len(seeds), args.seed_batch)]  # fmt: skip
+    print(f"{sum(map(len, todo.values()))} runs to go ({len(done)} already in {csv_path})", flush=True)
+    for rows_of_batch in in_fresh_processes(_run_job, jobs, args.workers):
+        for row in rows_of_batch:
+            append_row(csv_path, row)
+            print(f"  {row['algo']} seed {row['seed']}: {'solved' if row['solved'] else 'not solved'} at "
+                  f"{row['steps']:,} steps ({row['seconds']:.0f} s)", flush=True)  # fmt: skip
 
     rows = [r for r in read_rows(csv_path) if r["env"] == args.env and r["evaluated"] == evaluated(r["algo"], args.team_alone)]
     plot(rows, args.algos, png_path)

@@ -2,6 +2,7 @@
 
     python -m measure.throughput [--baseline ff6a7fd] [--steps 20000] [--rounds 5] [--json rounds.json]
     python -m measure.throughput --dqn [--steps 20000] [--rounds 3] [--json rounds.json]
+    python -m measure.throughput --seed-batch 5 [--steps 20000] [--rounds 3] [--json rounds.json]
     python -m measure.throughput --table rounds.json
 
 Markdown tables, one torch thread per process (the ones in ``BENCHMARKS.md``). With ``--json`` every round's
@@ -22,6 +23,10 @@ machine's slow spells; the tables give each side's median and the median and ran
 2. the same for ``qmix`` on ``PredatorPrey-v0`` (an MLP 64-64 shared by the three agents);
 3. milliseconds per update of ``qmix`` on ``PredatorPrey-v0`` at EPyMARL's sampling rate, 32 sampled
    transitions per env step (one env, ``train_freq=25``, ``batch_size=800``).
+
+With ``--seed-batch K``: one run alone against K runs (seeds 0 to K-1) as one seed batch in one process
+(:class:`sb3_nsr.common.seed_batch.SeedBatch`), each at the shipped hyperparameters, in turns: the ratio of their
+wall times (issue 32's goal: at most 2 for K = 5) and the throughput per run that gives.
 
 With ``--dqn``: VDN and QMIX beside SB3's DQN on the matching source task, all with an MLP 64-64, batch 32,
 train_freq 4 and Adam's fused kernel, in rounds of the three in one process.
@@ -153,6 +158,43 @@ class Record:
             self.path.write_text(json.dumps(self.data, indent=1) + "\n")
 
 
+# ----------------------------------------------------------------------------------------------- --seed-batch
+#: The learners timed as seed batches, at their shipped hyperparameters (the probe's arguments).
+SEED_BATCH_RUNS = (
+    ("QMIX on `GridWorldMap1-v0`", ["--algo", "qmix", "--env", "GridWorldMap1-v0"]),
+    ("NSR-QMIX on `GridWorldMap1-v0`", ["--algo", "nsr_qmix", "--env", "GridWorldMap1-v0"]),
+    ("QMIX on `PredatorPrey-v0`", ["--algo", "qmix", "--env", "PredatorPrey-v0"]),
+    ("NSR-QMIX on `PredatorPrey-v0`", ["--algo", "nsr_qmix", "--env", "PredatorPrey-v0"]),
+)
+
+
+def compare_seed_batches(n_seeds: int, n_steps: int, n_rounds: int, record: Record) -> None:
+    """One run alone and ``n_seeds`` runs as a seed batch (``--seeds``), in turns, into ``record``'s rows."""
+    record.data.update(kind="seed_batch", seeds=n_seeds, steps=n_steps, rounds=n_rounds)
+    for title, probe_args in SEED_BATCH_RUNS:
+        seconds: dict[str, list[float]] = defaultdict(list)
+        for round_index in range(n_rounds):
+            sides = [("one", 1), ("batch", n_seeds)]
+            for side, k in sides if round_index % 2 == 0 else sides[::-1]:
+                seconds[side].append(probe(ROOT, [*probe_args, "--seeds", str(k)], n_steps)["seconds"])
+        record.add_row({"title": title, **seconds})
+
+
+def seed_batch_table(data: dict[str, Any]) -> str:
+    """The markdown table of :func:`compare_seed_batches`'s rounds: each side's median wall time, and the median and
+    range of the rounds' ratios of wall time and of throughput per run."""
+    k = data["seeds"]
+    lines = [f"One run alone against {k} runs as one seed batch: {data['steps']} env steps each run, {data['rounds']} "
+             "rounds in turns, one torch thread, a fresh process per measurement", "",
+             f"| learner, shipped hyperparameters | one run (s) | {k} runs batched (s) | wall time of {k} over one | "
+             "throughput per run, batched over alone |", "|---|---:|---:|---:|---:|"]  # fmt: skip
+    for row in data["rows"]:
+        one, batch = np.asarray(row["one"]), np.asarray(row["batch"])
+        lines.append(f"| {row['title']} | {np.median(one):.1f} | {np.median(batch):.1f} | {median_and_range(batch / one)} | "
+                     f"{median_and_range(k * one / batch)} |")  # fmt: skip
+    return "\n".join(lines)
+
+
 # ----------------------------------------------------------------------------------------------- --dqn
 def train_and_time(algo, env_id: str, n_steps: int, **kwargs) -> tuple[float, dict[str, float], BaseAlgorithm]:
     """Steps per second of ``algo`` learning ``n_steps`` on ``env_id``, the seconds spent per part, and the model."""
@@ -205,7 +247,7 @@ def dqn_table(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-TABLES = {"baseline": baseline_table, "dqn": dqn_table}
+TABLES = {"baseline": baseline_table, "dqn": dqn_table, "seed_batch": seed_batch_table}
 
 
 def main() -> None:
@@ -215,6 +257,8 @@ def main() -> None:
     parser.add_argument("--baseline", default="ff6a7fd", help="commit to compare with (git archive of this repository)")
     parser.add_argument("--baseline-dir", type=Path, default=None, help="a checkout to compare with, instead of --baseline")
     parser.add_argument("--dqn", action="store_true", help="measure VDN and QMIX beside SB3's DQN instead")
+    parser.add_argument("--seed-batch", type=int, default=None, metavar="K",
+                        help="measure K runs as one seed batch against one run alone instead")
     parser.add_argument("--json", type=Path, default=None, help="write every round to this file too, as it goes")
     parser.add_argument("--table", type=Path, default=None, help="print the table of such a file; measure nothing")
     args = parser.parse_args()
@@ -226,6 +270,8 @@ def main() -> None:
     record = Record(args.json)
     if args.dqn:
         compare_with_dqn(args.steps, args.rounds, record)
+    elif args.seed_batch:
+        compare_seed_batches(args.seed_batch, args.steps, args.rounds, record)
     else:
         label = f"`{args.baseline_dir}`" if args.baseline_dir else f"commit {args.baseline}"
         compare_with_baseline(args.baseline_dir or extracted_checkout(args.baseline), label, args.steps, args.rounds, record)

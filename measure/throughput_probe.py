@@ -1,6 +1,6 @@
 """Time one learner of whichever sb3-nsr checkout is first on ``sys.path``; prints one line of JSON.
 
-    PYTHONPATH=CHECKOUT python -P measure/throughput_probe.py --algo qmix --env GridWorldMap1-v0 --steps 20000
+    PYTHONPATH=CHECKOUT python -P measure/throughput_probe.py --algo qmix --env GridWorldMap1-v0 --steps 20000 [--seeds K]
 
 (``-P``: the folder of this file stays off ``sys.path``, so that every module comes from the checkout.)
 ``measure.throughput`` runs this file against the working tree and against an older commit, in turns, so that both
@@ -38,6 +38,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, required=True, help="env steps of learning, timed")
     parser.add_argument("-params", "--hyperparams", nargs="*", action="extend", default=[],
                         help="k:v overrides of the yaml entry (may be given more than once)")
+    parser.add_argument("--seeds", type=int, default=1,
+                        help="runs (seeds 0, 1, ...) trained in one process as a seed batch (sb3_nsr.common.seed_batch)")
     args = parser.parse_args()
 
     import torch as th
@@ -47,16 +49,24 @@ def main() -> None:
     from zoo.train import get_parser
 
     th.set_num_threads(1)
-    train_args = ["--algo", args.algo, "--env", args.env, "--seed", "0", "--eval-freq", "-1", "-v", "0"]
-    if args.hyperparams:
-        train_args += ["-params", *args.hyperparams]
-    manager = ExperimentManager(get_parser().parse_args(train_args))
-    manager.setup()
-    model = manager._new_model(manager.create_envs(manager.n_envs))
+    models = []
+    for seed in range(args.seeds):
+        train_args = ["--algo", args.algo, "--env", args.env, "--seed", str(seed), "--eval-freq", "-1", "-v", "0"]
+        if args.hyperparams:
+            train_args += ["-params", *args.hyperparams]
+        manager = ExperimentManager(get_parser().parse_args(train_args))
+        manager.setup()
+        models.append(manager._new_model(manager.create_envs(manager.n_envs)))
     totals = {"updates": 0.0}
-    model.train = timed(totals, "updates", model.train)
+    if args.seeds == 1:
+        model = learner = models[0]
+    else:
+        from sb3_nsr.common.seed_batch import SeedBatch
+
+        learner, model = SeedBatch(models), models[0]
+    learner.train = timed(totals, "updates", learner.train)
     start = time.perf_counter()
-    model.learn(args.steps)
+    learner.learn(args.steps)
     seconds = time.perf_counter() - start
     print(json.dumps({
         "checkout": sb3_nsr.__file__,

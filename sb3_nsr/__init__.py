@@ -4,6 +4,7 @@ Importing the package declares the shipped team tasks and registers their Gymnas
 (:mod:`sb3_nsr.shipped_tasks`); :func:`register_team_task` declares your own.
 """
 
+from sb3_nsr.common.seed_batch import SeedBatch
 from sb3_nsr.experts import load_experts
 from sb3_nsr.qmix import QMIX
 from sb3_nsr.registration import TeamTask, ViewMeasure, register_team_task, team_task, team_tasks
@@ -19,6 +20,7 @@ __all__ = [
     "NSRQMIX",
     "NSRVDN",
     "QMIX",
+    "SeedBatch",
     "VDN",
     "TeamTask",
     "ViewMeasure",

@@ -171,7 +171,7 @@ def test_unknown_experiment_is_refused(tmp_path):
 
 @pytest.mark.timeout(900)
 def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
-    argv = ["--budget", "small", "--seeds", "2", "--workers", "2", "--out", str(tmp_path)]
+    argv = ["--budget", "small", "--seeds", "2", "--workers", "2", "--seed-batch", "2", "--out", str(tmp_path)]
     assert benchmark.main(argv) == 0
     experiments = benchmark.SUITES["paper"]
     n_runs = sum(len(e.variants) for e in experiments) * 2
@@ -180,6 +180,7 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
     for path in results:
         result = json.loads(path.read_text())
         assert result["steps"] >= benchmark.SMALL_BUDGET["n_timesteps"]
+        assert result["seed_batch"] == (2 if result["algo"] in ("vdn", "qmix") else 1)  # both seeds in one process
         evaluations = np.load(path.parent / "evaluations.npz")
         assert len(evaluations["timesteps"]) == benchmark.N_EVALUATIONS
         team_alone = path.parent / benchmark.TEAM_ALONE / "evaluations.npz"
@@ -375,3 +376,22 @@ def test_the_held_out_suite_runs_each_learner_as_a_user_gets_it(tmp_path):
         assert overrides[experiment, "nsr_qmix_paper"] == {**benchmark.PAPER_TAU_1, "n_timesteps": 100_000}
         assert overrides[experiment, "nsr_qmix_handover_critic_lead"] == {**benchmark.CRITIC_HANDOVER_LEAD, "n_timesteps": 100_000}
         assert overrides[experiment, "nsr_qmix_fence"] == {**benchmark.SCALE_FREE_FENCE, "n_timesteps": 100_000}
+
+
+def test_a_labels_seeds_run_as_one_seed_batch_and_write_what_runs_alone_write(tmp_path):
+    experiments = tuple(e for e in benchmark.SUITES["paper"] if e.name == "grid_map1")
+    jobs = benchmark.plan(experiments, 3, "small", tmp_path / "batched", algos=["qmix", "nsr_qmix"])
+    batches = benchmark.seed_batches(jobs, 2)
+    # Up to two seeds of a label together, in the order of their first seeds; the transfer learners seed by seed.
+    assert [[(job.algo, job.seed) for job in batch] for batch in batches] == [
+        [("qmix", 0), ("qmix", 1)], [("qmix", 2)], [("nsr_qmix", 0)], [("nsr_qmix", 1)], [("nsr_qmix", 2)]]
+    results = benchmark.run_batch(batches[0])
+    assert [result["seed_batch"] for result in results] == [2, 2]
+    alone_dir = tmp_path / "alone"
+    alone = benchmark.run_job(benchmark.plan(experiments, 2, "small", alone_dir, algos=["qmix"])[1])
+    assert alone["seed_batch"] == 1 and alone["steps"] == results[1]["steps"]
+    batched = np.load(Path(batches[0][1].run_dir) / "evaluations.npz")
+    by_itself = np.load(alone_dir / "runs" / "grid_map1" / "qmix" / "seed_1" / "evaluations.npz")
+    np.testing.assert_array_equal(batched["timesteps"], by_itself["timesteps"])
+    np.testing.assert_allclose(batched["results"], by_itself["results"])  # the same seed learns the same
+    assert json.loads((Path(batches[0][0].run_dir) / "result.json").read_text())["seed_batch"] == 2

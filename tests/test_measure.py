@@ -41,6 +41,21 @@ def test_steps_to_solve_writes_and_resumes(tmp_path, capsys):
     assert "0 runs to go (1 already in" in capsys.readouterr().out
 
 
+def test_steps_to_solve_trains_seeds_as_one_batch_and_resumes_per_seed(tmp_path, capsys):
+    from measure import steps_to_solve
+
+    argv = ["--algos", "vdn", "--seeds", "0", "1", "--workers", "1", "--seed-batch", "2", "--out", str(tmp_path / "s"),
+            "-params", "n_timesteps:1500"]  # fmt: skip
+    steps_to_solve.main(argv)
+    rows = steps_to_solve.read_rows(tmp_path / "s.csv")
+    assert [(r["seed"], r["seed_batch"]) for r in rows] == [("0", "2"), ("1", "2")]
+    alone = steps_to_solve.run("GridWorldMap1-v0", "vdn", 1, {"n_timesteps": 1500})
+    assert (alone["seed_batch"], alone["steps"], alone["solved"]) == (1, int(rows[1]["steps"]), rows[1]["solved"] == "True")
+    (tmp_path / "s.csv").write_text("\n".join((tmp_path / "s.csv").read_text().splitlines()[:2]) + "\n")  # seed 1 lost
+    steps_to_solve.main(argv)
+    assert "1 runs to go (1 already in" in capsys.readouterr().out
+
+
 def test_steps_to_solve_adds_a_new_column_to_an_old_file(tmp_path):
     from measure import steps_to_solve
 
@@ -71,6 +86,13 @@ def test_throughput_probe_times_the_checkout_it_is_given():
     measured = probe(ROOT, ["--algo", "qmix", "--env", "GridWorldMap1-v0", "-params", "learning_starts:200"], 600)
     assert Path(measured["checkout"]).is_relative_to(ROOT)
     assert measured["n_updates"] == (600 - 200) // 4 and measured["steps_per_second"] > 0 and measured["update_ms"] > 0
+
+
+def test_throughput_probe_times_a_seed_batch():
+    from measure.throughput import ROOT, probe
+
+    measured = probe(ROOT, ["--algo", "qmix", "--env", "GridWorldMap1-v0", "-params", "learning_starts:200", "--seeds", "2"], 600)
+    assert measured["n_updates"] == (600 - 200) // 4 and measured["seconds"] > 0  # each run's updates, made together
 
 
 def test_throughput_runs_this_checkouts_nsr_learner_with_the_papers_phase():

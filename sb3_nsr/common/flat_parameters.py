@@ -53,6 +53,22 @@ class FlatParameters:
                 for key, value in state.items()
             }
 
+    def move_into(self, row: th.Tensor, optimizer: th.optim.Optimizer | None = None) -> None:
+        """
+        Hold :attr:`flat` in ``row`` (a tensor of its size, a row of a seed batch's weights, :class:`sb3_nsr.common.
+        seed_batch.SeedBatch`): the values are copied there, and the parameters and ``optimizer`` follow.
+        """
+        old = self.flat
+        row.copy_(old.detach())
+        self.flat = nn.Parameter(row)
+        self._point_into_flat()
+        if optimizer is None:
+            return
+        for group in optimizer.param_groups:
+            group["params"] = [self.flat if p is old else p for p in group["params"]]
+        if old in optimizer.state:
+            optimizer.state[self.flat] = optimizer.state.pop(old)
+
     def gather_gradients(self) -> None:
         """``flat.grad`` from the parameters' gradients (zero where a parameter has none); theirs are cleared."""
         self.flat.grad = th.cat([p.new_zeros(p.numel()) if p.grad is None else p.grad.reshape(-1) for p in self.parameters])

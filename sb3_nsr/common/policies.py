@@ -154,6 +154,10 @@ class AgentQNetworks(nn.Module):
             q_values[:, self.missing_actions.numpy()] = -np.inf
         return q_values
 
+    def reset_numpy_heads(self) -> None:
+        """Read the weights anew at the next :meth:`numpy_q_values`: after they were moved to other tensors."""
+        self._numpy_heads = None
+
     def upgrade_state_dict(self, state_dict: dict[str, th.Tensor], prefix: str = "") -> bool:
         """Rewrite, in place, weights saved with one ``Sequential`` per agent (before :class:`StackedMLP`); whether there were any."""
         return self.stacked and stack_saved_mlps(state_dict, f"{prefix}heads.")
@@ -164,7 +168,7 @@ class AgentQNetworks(nn.Module):
 
     def _apply(self, fn, recurse=True):
         # Moving or casting the module gives it new tensors: the numpy heads would read the old ones.
-        self._numpy_heads = None
+        self.reset_numpy_heads()
         return super()._apply(fn, recurse)
 
     def __getstate__(self) -> dict[str, Any]:

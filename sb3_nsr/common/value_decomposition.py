@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import pathlib
 import warnings
+from collections.abc import Iterator
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -77,6 +79,8 @@ class ValueDecomposition(OffPolicyAlgorithm):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {}
+    #: How many runs' minibatches a loss evaluates at once (more than 1 only within seed_batched).
+    seeds_in_minibatch: int = 1
     exploration_schedule: Schedule
     q_net: TeamQNetwork
     q_net_target: TeamQNetwork
@@ -265,9 +269,66 @@ class ValueDecomposition(OffPolicyAlgorithm):
     def compute_loss(self, replay_data: Any) -> th.Tensor:
         """The loss of one minibatch: ``Q_tot`` against its TD target (subclasses add terms)."""
         target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones)
-        return LOSSES[self.loss](self.team_value(replay_data.observations, replay_data.actions), target)
+        return self.regression_loss(self.team_value(replay_data.observations, replay_data.actions), target)
+
+    def regression_loss(self, prediction: th.Tensor, target: th.Tensor) -> th.Tensor:
+        """``loss`` between ``prediction`` and ``target``, averaged over a minibatch: a number, or one per run while
+        :meth:`seed_batched` evaluates the K minibatches of a seed batch together, shape (K,)."""
+        if self.seeds_in_minibatch == 1:
+            return LOSSES[self.loss](prediction, target)
+        return LOSSES[self.loss](prediction, target, reduction="none").view(self.seeds_in_minibatch, -1).mean(dim=1)
+
+    def record_loss_term(self, key: str, value: th.Tensor | float) -> None:
+        """Log a term of the loss as its mean over the updates since the last dump: this run's, or while
+        :meth:`seed_batched`, each run's own value (shape (K,)) to that run's logger."""
+        if self.seeds_in_minibatch == 1:
+            self.logger.record_mean(key, float(value))
+            return
+        for logger, run_value in zip(self._seed_loggers, th.as_tensor(value).expand(self.seeds_in_minibatch).tolist()):
+            if logger is not None:
+                logger.record_mean(key, run_value)
+
+    @contextlib.contextmanager
+    def seed_batched(self, q_net: TeamQNetwork, q_net_target: TeamQNetwork, loggers: list[Any]) -> Iterator[None]:
+        """
+        Within the block, this learner's loss (:meth:`compute_loss`) is that of K runs of it at once: ``q_net`` and
+        ``q_net_target`` are seed-batched networks (:mod:`sb3_nsr.common.seed_layers`) and a minibatch is the K runs'
+        minibatches concatenated, so the loss is one per run, shape (K,), and every mean in it is a mean per run.
+        :class:`sb3_nsr.common.seed_batch.SeedBatch` trains K runs this way.
+
+        :param loggers: each run's logger, for the loss's terms (:meth:`record_loss_term`); ``None`` for a run whose
+            loss is left out of this update
+        """
+        saved = self.q_net, self.q_net_target
+        self.q_net, self.q_net_target = q_net, q_net_target
+        self.seeds_in_minibatch, self._seed_loggers = len(loggers), loggers
+        try:
+            yield
+        finally:
+            self.q_net, self.q_net_target = saved
+            del self.seeds_in_minibatch, self._seed_loggers  # the class's 1 again, and nothing more to save
+
+    def update_signature(self) -> dict[str, Any]:
+        """What the update reads of this learner's settings: the runs of a seed batch must agree on all of it
+        (subclasses add what their loss reads)."""
+        return {
+            "class": type(self), "policy": type(self.policy), "device": self.device,
+            "weights": [tuple(p.shape) for p in self.q_net.parameters()],
+            "batch_size": self.batch_size, "gamma": self.gamma, "loss": self.loss, "double_q": self.double_q,
+            "train_freq": self.train_freq, "optimizer": (self.policy.optimizer_class, self.policy.optimizer_kwargs),
+        }  # fmt: skip
+
+    def loss_state(self) -> tuple[Any, ...]:
+        """What the loss reads that changes during a run (a transfer phase): the runs updated together must agree."""
+        return ()
+
+    def ready_to_update(self) -> bool:
+        """Whether :meth:`train` updates now, once SB3's ``learning_starts`` has passed."""
+        return True
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        if not self.ready_to_update():
+            return
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
 

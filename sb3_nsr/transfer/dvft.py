@@ -11,7 +11,6 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_nsr.common.policies import TeamQPolicy
 from sb3_nsr.common.ranges import check_ranges
-from sb3_nsr.common.value_decomposition import LOSSES
 from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
 from sb3_nsr.transfer.buffers import ExpertQDictReplayBuffer, ExpertQReplayBufferSamples
@@ -120,12 +119,17 @@ class DirectValueTransfer(RoutedTeam):
             return super().compute_loss(replay_data)
         target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones)
         chosen = self.chosen_agent_values(replay_data.observations, replay_data.actions)
-        td_loss = LOSSES[self.loss](self.q_net.mix(chosen, replay_data.observations["state"]), target)
+        td_loss = self.regression_loss(self.q_net.mix(chosen, replay_data.observations["state"]), target)
         # NaN marks an agent whose own episode was over (a robot on its goal): nothing to distil there.
         known = ~th.isnan(replay_data.expert_q_values)
-        distillation = (((replay_data.expert_q_values.nan_to_num() - chosen) * known) ** 2).sum(dim=1).mean()
-        self.logger.record_mean("train/distillation_loss", distillation.item())
+        squared_errors = (((replay_data.expert_q_values.nan_to_num() - chosen) * known) ** 2).sum(dim=1)
+        n_seeds = self.seeds_in_minibatch
+        distillation = squared_errors.mean() if n_seeds == 1 else squared_errors.view(n_seeds, -1).mean(dim=1)
+        self.record_loss_term("train/distillation_loss", distillation.detach())
         return self.alpha * distillation + (1 - self.alpha) * td_loss
+
+    def update_signature(self) -> dict[str, Any]:
+        return {**super().update_signature(), "alpha": self.alpha}
 
 
 class DVFTVDN(DirectValueTransfer):

@@ -248,21 +248,23 @@ class Handover:
         return runs_alone(int(self.team_episodes[env_index]) * n_envs + env_index, self.team_fraction)
 
     def margin_loss(self, agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor,
-                    critic_values: th.Tensor | None = None, expert_leads: th.Tensor | None = None) -> tuple[th.Tensor, float | None]:  # fmt: skip
+                    critic_values: th.Tensor | None = None, expert_leads: th.Tensor | None = None,
+                    n_seeds: int = 1) -> tuple[th.Tensor, th.Tensor | None]:  # fmt: skip
         """
         DQfD's margin (:func:`large_margin_loss`) on the routed pairs, those the critic disagrees on left out with
         ``q_filter`` (:func:`q_filter` of ``critic_values``, the target network's).
 
         :param expert_leads: with ``expert_margin="auto"``, each expert's lead at each pair's state, (batch, n_agents)
-        :return: the loss, and with ``q_filter`` the fraction of the routed pairs kept
+        :param n_seeds: the minibatch is that many runs' minibatches, concatenated (a seed batch's)
+        :return: the loss, and with ``q_filter`` the fraction of the routed pairs kept (one per run with ``n_seeds``)
         """
         kept = None
         if self.q_filter:
             filtered = q_filter(critic_values, actions, routed)
-            kept = (filtered.sum() / routed.sum().clamp(min=1.0)).item()
+            kept = per_run_share(filtered, routed, n_seeds)
             routed = filtered
         margin = expert_leads if self.expert_margin == AUTO else self.expert_margin
-        return large_margin_loss(agent_values, actions, routed, margin), kept
+        return large_margin_loss(agent_values, actions, routed, margin, n_seeds), kept
 
 
 def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) -> th.Tensor:
@@ -281,7 +283,16 @@ def q_filter(critic_values: th.Tensor, actions: th.Tensor, routed: th.Tensor) ->
     return routed * (expert_value >= critic_values.max(dim=2).values).to(routed.dtype)
 
 
-def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float | th.Tensor) -> th.Tensor:
+def per_run_share(values: th.Tensor, weights: th.Tensor, n_seeds: int = 1) -> th.Tensor:
+    """``sum(values) / sum(weights)`` (0 where the weights sum to 0): of the whole minibatch, or one per run of the
+    ``n_seeds`` runs whose minibatches it concatenates, shape (n_seeds,)."""
+    if n_seeds == 1:
+        return values.sum() / weights.sum().clamp(min=1.0)
+    return values.reshape(n_seeds, -1).sum(dim=1) / weights.reshape(n_seeds, -1).sum(dim=1).clamp(min=1.0)
+
+
+def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Tensor, margin: float | th.Tensor,
+                      n_seeds: int = 1) -> th.Tensor:  # fmt: skip
     """
     DQfD's supervised large-margin loss (Hester et al., AAAI 2018, eq. 2) on each agent's own values, over the
     routed (agent, transition) pairs only: ``max_a [q_i(o_i, a) + margin * (a != a_E)] - q_i(o_i, a_E)``, where
@@ -292,13 +303,14 @@ def large_margin_loss(agent_values: th.Tensor, actions: th.Tensor, routed: th.Te
     :param actions: the executed actions, (batch, n_agents)
     :param routed: 1.0 where the agent's expert chose the action, (batch, n_agents)
     :param margin: one number, or one per pair, (batch, n_agents)
-    :return: the mean over the routed pairs (0 where there are none)
+    :param n_seeds: the minibatch is that many runs' minibatches, concatenated (a seed batch's)
+    :return: the mean over the routed pairs (0 where there are none); one per run with ``n_seeds``
     """
     expert = actions.long().unsqueeze(2)
     margin = th.as_tensor(margin, dtype=agent_values.dtype, device=agent_values.device)
     margins = (margin.unsqueeze(-1) if margin.dim() else margin).expand_as(agent_values).scatter(2, expert, 0.0)
     gaps = (agent_values + margins).max(dim=2).values - agent_values.gather(2, expert).squeeze(2)
-    return (gaps * routed).sum() / routed.sum().clamp(min=1.0)
+    return per_run_share(gaps * routed, routed, n_seeds)
 
 
 class TeamCritic:

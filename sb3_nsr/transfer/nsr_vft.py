@@ -14,7 +14,6 @@ from stable_baselines3.common.utils import polyak_update
 from sb3_nsr.common.delegated import Delegated, adopt_flat_attributes
 from sb3_nsr.common.policies import TeamQPolicy
 from sb3_nsr.common.ranges import check_ranges
-from sb3_nsr.common.value_decomposition import LOSSES
 from sb3_nsr.qmix import QMIX
 from sb3_nsr.qmix.policies import QMIXPolicy
 from sb3_nsr.registration import team_tasks
@@ -270,8 +269,6 @@ class NSRValueTransfer(RoutedTeam):
         self._nsr_fit_kwargs = {key: self.nsr_kwargs[key] for key in fit_keys if key in self.nsr_kwargs}
         self._routed: list[np.ndarray] = []
         self._distances: list[np.ndarray] = []
-        self._margin_losses: list[float] = []
-        self._filtered: list[float] = []  # with imitation_q_filter: of each batch's routed pairs, the share kept
         self._routers_tau: float | None = None  # the tau the training env's routers hold
 
     @property
@@ -413,7 +410,7 @@ class NSRValueTransfer(RoutedTeam):
         else:
             target = self.td_target(replay_data.rewards, replay_data.next_observations, replay_data.dones,
                                     imposed=replay_data.next_routed, imposed_actions=replay_data.next_expert_actions)  # fmt: skip
-        loss = LOSSES[self.loss](self.q_net.mix(chosen, observations["state"]), target)
+        loss = self.regression_loss(self.q_net.mix(chosen, observations["state"]), target)
         coef = self.current_imitation_coef
         if coef > 0:
             critic_values = None
@@ -421,17 +418,25 @@ class NSRValueTransfer(RoutedTeam):
                 with th.no_grad():
                     critic_values = self.q_net_target(observations["obs"])
             margin, kept = self.handover.margin_loss(agent_values, replay_data.actions, replay_data.routed, critic_values,
-                                                     replay_data.expert_leads)  # fmt: skip
+                                                     replay_data.expert_leads, self.seeds_in_minibatch)  # fmt: skip
             if kept is not None:
-                self._filtered.append(kept)
-            self._margin_losses.append(margin.item())
+                self.record_loss_term("train/imitation_kept_fraction", kept)
+            self.record_loss_term("train/imitation_loss", margin.detach())
+            self.record_loss_term("train/imitation_coef", coef)
             loss = loss + coef * margin
         return loss
 
-    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+    def ready_to_update(self) -> bool:
         # The NSR phase stores nothing: learning starts once the buffer holds learning_starts transitions.
-        if self.replay_buffer.size() * self.n_envs > self.learning_starts:
-            super().train(gradient_steps, batch_size)
+        return self.replay_buffer.size() * self.n_envs > self.learning_starts
+
+    def update_signature(self) -> dict[str, Any]:
+        handover = self.handover
+        return {**super().update_signature(), "nsr_bootstrap": self.nsr_bootstrap, "q_filter": handover.q_filter,
+                "expert_margin": handover.expert_margin}  # fmt: skip
+
+    def loss_state(self) -> tuple[Any, ...]:
+        return (*super().loss_state(), self.current_imitation_coef)
 
     # ------------------------------------------------------------------------------------------- data
     def _store_transition(
@@ -471,18 +476,13 @@ class NSRValueTransfer(RoutedTeam):
             for q in (10, 50, 90):
                 self.logger.record(f"nsr/distance_p{q}", float(np.percentile(distances, q)))
             self.logger.record("nsr/distance_mean", float(distances.mean()))
-        if self._margin_losses:
-            self.logger.record("train/imitation_loss", float(np.mean(self._margin_losses)))
-            self.logger.record("train/imitation_coef", self.current_imitation_coef)
-        if self._filtered:
-            self.logger.record("train/imitation_kept_fraction", float(np.mean(self._filtered)))
-        self._routed, self._distances, self._margin_losses, self._filtered = [], [], [], []
+        self._routed, self._distances = [], []
         super().dump_logs()
 
     # ------------------------------------------------------------------------------------------- saving
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_margin_losses", "_routers_tau",
-                "_env_modes", "_filtered", "_arguments_handover"]
+        return [*super()._excluded_save_params(), "nsr_model", "_routed", "_distances", "_routers_tau", "_env_modes",
+                "_arguments_handover"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

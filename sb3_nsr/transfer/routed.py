@@ -73,5 +73,8 @@ class RoutedTeam(ValueDecomposition):
         super()._on_step()
         self._sync_phase()
 
+    def loss_state(self) -> tuple[Any, ...]:
+        return (*super().loss_state(), self._current_phase)
+
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_current_phase"]

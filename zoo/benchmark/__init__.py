@@ -41,7 +41,7 @@ folder's six learners the baselines of its tables, metrics and figures.
 ``--budget small`` runs the same pipeline with tiny budgets, to check it end to end; its numbers mean nothing.
 """
 
-from zoo.benchmark.launchers import Job, code_version, local_launcher, plan, ray_launcher, run_job, run_suite
+from zoo.benchmark.launchers import Job, code_version, local_launcher, plan, ray_launcher, run_batch, run_job, run_suite, seed_batches
 from zoo.benchmark.report import (
     Curves,
     after_the_nsr_phase,
@@ -118,10 +118,12 @@ __all__ = [
     "report",
     "rerun_table",
     "ROUTING",
+    "run_batch",
     "run_job",
     "run_suite",
     "SCALE_FREE_FENCE",
     "SCALE_FREE_Q_FILTER",
+    "seed_batches",
     "SMALL_BUDGET",
     "steps_to_threshold",
     "SUITES",

@@ -23,6 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0, 1, ...)")
     parser.add_argument("--budget", choices=("small", "full"), default="full")
     parser.add_argument("--workers", type=int, default=2, help="runs at a time (with --launcher ray, the local instance's CPUs)")
+    parser.add_argument("--seed-batch", type=int, default=1, metavar="K",
+                        help="train up to K seeds of a label in one process, as one seed batch (VDN and QMIX; "
+                        "sb3_nsr.common.seed_batch.SeedBatch); resuming stays per seed")
     parser.add_argument("--launcher", choices=("local", "ray"), default="local",
                         help="a local process pool, or one Ray task per run (pip install 'sb3-nsr[distributed]')")
     parser.add_argument("--address", default=None, help="with --launcher ray: the cluster (auto, or host:port); "
@@ -61,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.report_only:
         log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
         jobs = plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos, task_modules, args.labels)
-        run_suite(jobs, args.workers, log, args.launcher, args.address)
+        run_suite(jobs, args.workers, log, args.launcher, args.address, args.seed_batch)
     path = report(args.suite, SUITES[args.suite], out, args.threshold_from)
     print(path.read_text())
     return 0

@@ -35,32 +35,57 @@ class Job:
 
 def run_job(job: Job) -> dict[str, Any]:
     """Train one seed, writing its evaluations as it goes and ``result.json`` at the end."""
+    return run_batch((job,))[0]
+
+
+def run_batch(jobs: tuple[Job, ...]) -> list[dict[str, Any]]:
+    """
+    Train the seeds of one label (:func:`seed_batches`): one alone, or several in one process as one seed batch
+    (:class:`sb3_nsr.common.seed_batch.SeedBatch`). Each seed writes its folder as a run alone writes it: its
+    evaluations as it goes, ``result.json`` at the end, with the batch's size and wall time.
+    """
     import torch as th
 
-    from zoo.callbacks import RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
+    from sb3_nsr.common.seed_batch import SeedBatch
     from zoo.user_tasks import import_task_modules
 
     th.set_num_threads(1)
-    import_task_modules(*job.task_modules)
+    import_task_modules(*jobs[0].task_modules)
+    runs = [_prepared_run(job) for job in jobs]
+    n_timesteps = runs[0][0].n_timesteps
+    start = time.perf_counter()
+    if len(runs) == 1:
+        runs[0][0].model.learn(n_timesteps, callback=runs[0][1])
+    else:
+        SeedBatch([shipped.model for shipped, _ in runs]).learn(n_timesteps, callback=[callbacks for _, callbacks in runs])
+    seconds = time.perf_counter() - start
+    return [_finished_run(job, shipped, callbacks[0], seconds, len(jobs)) for job, (shipped, callbacks) in zip(jobs, runs)]
+
+
+def _prepared_run(job: Job) -> tuple[Any, list[Any]]:
+    """The job's model and its callbacks: the evaluation first, and for NSR-VFT the team alone's and the routing log."""
+    from zoo.callbacks import RoutedEvalCallback, RoutingLogCallback, TeamAloneEvalCallback
+
     run_dir = Path(job.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     shipped = shipped_run(job.algo, job.env_id, job.seed, job.overrides)
     eval_every = max(shipped.n_timesteps // N_EVALUATIONS // shipped.n_envs, 1)
-    evaluation = RoutedEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
-                                    eval_freq=eval_every, log_path=str(run_dir), verbose=0)  # fmt: skip
-    callbacks = [evaluation]
+    callbacks = [RoutedEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
+                                    eval_freq=eval_every, log_path=str(run_dir), verbose=0)]  # fmt: skip
     if hasattr(shipped.model, "configure_router"):  # NSR-VFT: also the team alone, on the same episodes, and its routing
         callbacks.append(TeamAloneEvalCallback(shipped.make_eval_env(job.seed), n_eval_episodes=job.n_eval_episodes,
                                                eval_freq=eval_every, log_path=str(run_dir / TEAM_ALONE), verbose=0))  # fmt: skip
         callbacks.append(RoutingLogCallback(run_dir / ROUTING, eval_every))
-    start = time.perf_counter()
-    shipped.model.learn(shipped.n_timesteps, callback=callbacks)
-    seconds = time.perf_counter() - start
+    return shipped, callbacks
+
+
+def _finished_run(job: Job, shipped: Any, evaluation: Any, seconds: float, seed_batch: int) -> dict[str, Any]:
+    run_dir = Path(job.run_dir)
     model = shipped.model
     result = {
         "experiment": job.experiment, "label": job.label, "algo": job.algo, "env": job.env_id, "seed": job.seed,
         "overrides": job.overrides, "steps": model.num_timesteps, "seconds": round(seconds, 1),
-        "steps_per_second": round(model.num_timesteps / seconds, 1),
+        "steps_per_second": round(model.num_timesteps / seconds, 1), "seed_batch": seed_batch,
         "routed_fraction": getattr(model, "routed_fraction", None), "last_return": evaluation.last_mean_reward,
         "nsr_phase_steps": getattr(model, "nsr_phase_steps", None),
     }  # fmt: skip
@@ -68,6 +93,25 @@ def run_job(job: Job) -> dict[str, Any]:
         model.save(run_dir / "model.zip")  # the report's similarity and trajectory figures read the grid worlds'
     (run_dir / "result.json").write_text(json.dumps(result, indent=1) + "\n")
     return result
+
+
+def seed_batches(jobs: list[Job], seed_batch: int) -> list[tuple[Job, ...]]:
+    """
+    The jobs in batches of up to ``seed_batch`` seeds of one label (one experiment, one variant), in the order of
+    their first seeds; a label whose learner cannot train as a seed batch (:func:`sb3_nsr.common.seed_batch.batchable`:
+    the transfer learners, for now) runs seed by seed.
+    """
+    from sb3_nsr.common.seed_batch import batchable
+    from zoo.registry import ALGOS
+
+    by_label: dict[tuple[str, str], list[Job]] = {}
+    for job in jobs:
+        by_label.setdefault((job.experiment, job.label), []).append(job)
+    batches = []
+    for label_jobs in by_label.values():
+        size = seed_batch if batchable(ALGOS[label_jobs[0].algo].algo_class) else 1
+        batches += [tuple(label_jobs[i : i + size]) for i in range(0, len(label_jobs), size)]
+    return batches
 
 
 def plan(
@@ -98,15 +142,16 @@ def plan(
     return jobs
 
 
-def run_job_elsewhere(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
+def run_batch_elsewhere(jobs: tuple[Job, ...]) -> list[tuple[dict[str, Any], dict[str, bytes]]]:
     """
-    :func:`run_job` in a scratch folder of the machine it runs on. Returns its result and the files of its run
-    folder, for the caller to write where :func:`run_job` would have: a cluster's nodes need not share a disk.
+    :func:`run_batch` in scratch folders of the machine it runs on. Returns each seed's result and the files of its
+    run folder, for the caller to write where :func:`run_batch` would have: a cluster's nodes need not share a disk.
     """
     with tempfile.TemporaryDirectory(prefix="sb3-nsr-run-") as scratch:
-        result = run_job(replace(job, run_dir=scratch))
-        files = {str(path.relative_to(scratch)): path.read_bytes() for path in Path(scratch).rglob("*") if path.is_file()}
-    return result, files
+        folders = [Path(scratch) / f"seed_{job.seed}" for job in jobs]
+        results = run_batch(tuple(replace(job, run_dir=str(folder)) for job, folder in zip(jobs, folders)))
+        return [(result, {str(path.relative_to(folder)): path.read_bytes() for path in folder.rglob("*") if path.is_file()})
+                for result, folder in zip(results, folders)]  # fmt: skip
 
 
 def write_run_files(run_dir: Path, files: dict[str, bytes]) -> None:
@@ -117,16 +162,19 @@ def write_run_files(run_dir: Path, files: dict[str, bytes]) -> None:
         path.write_bytes(files[name])
 
 
-def local_launcher(jobs: list[Job], workers: int) -> Iterator[dict[str, Any]]:
-    """Each run in a fresh local process, ``workers`` at a time; results as the runs end."""
-    yield from in_fresh_processes(run_job, jobs, workers)
+def local_launcher(batches: list[tuple[Job, ...]], workers: int) -> Iterator[dict[str, Any]]:
+    """Each batch of runs (:func:`seed_batches`) in a fresh local process, ``workers`` at a time; results as the
+    batches end."""
+    for results in in_fresh_processes(run_batch, batches, workers):
+        yield from results
 
 
-def ray_launcher(jobs: list[Job], workers: int, address: str | None = None) -> Iterator[dict[str, Any]]:
+def ray_launcher(batches: list[tuple[Job, ...]], workers: int, address: str | None = None) -> Iterator[dict[str, Any]]:
     """
-    Each run as one Ray task of one CPU: on a local Ray instance of ``workers`` CPUs, or on the cluster at
-    ``address`` (``auto``: the one this machine belongs to), which decides how many run at once. Ray retries a
-    task whose worker died (up to three times); the run folders are written here, as the runs end.
+    Each batch of runs (:func:`seed_batches`) as one Ray task of one CPU: on a local Ray instance of ``workers``
+    CPUs, or on the cluster at ``address`` (``auto``: the one this machine belongs to), which decides how many run at
+    once. Ray retries a task whose worker died (up to three times); the run folders are written here, as the
+    batches end.
     """
     import ray
 
@@ -135,14 +183,14 @@ def ray_launcher(jobs: list[Job], workers: int, address: str | None = None) -> I
     else:
         ray.init(num_cpus=workers, include_dashboard=False)
     try:
-        remote = ray.remote(num_cpus=1, max_retries=3)(run_job_elsewhere)
-        pending = {remote.remote(job): job for job in jobs}
+        remote = ray.remote(num_cpus=1, max_retries=3)(run_batch_elsewhere)
+        pending = {remote.remote(batch): batch for batch in batches}
         while pending:
             (ready,), _ = ray.wait(list(pending), num_returns=1)
-            job = pending.pop(ready)
-            result, files = ray.get(ready)
-            write_run_files(Path(job.run_dir), files)
-            yield result
+            batch = pending.pop(ready)
+            for job, (result, files) in zip(batch, ray.get(ready)):
+                write_run_files(Path(job.run_dir), files)
+                yield result
     finally:
         ray.shutdown()
 
@@ -163,12 +211,14 @@ def code_version() -> str:
     return f"{commit} with uncommitted changes" if changed else commit
 
 
-def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local", address: str | None = None) -> None:
+def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local", address: str | None = None,
+              seed_batch: int = 1) -> None:  # fmt: skip
     """
-    Run the unfinished jobs, ``workers`` at a time, reporting each as it ends.
+    Run the unfinished jobs, ``workers`` batches at a time, reporting each run as it ends.
 
     :param log: JSON file of this invocation, rewritten after every run (a killed invocation keeps its time)
     :param launcher: ``"local"`` (a process pool) or ``"ray"`` (:func:`ray_launcher`, at ``address``)
+    :param seed_batch: up to this many unfinished seeds of a label train in one process (:func:`seed_batches`)
     """
     from tqdm import tqdm
 
@@ -181,9 +231,12 @@ def run_suite(jobs: list[Job], workers: int, log: Path, launcher: str = "local",
                   "code": code_version()}  # fmt: skip
     if address:
         invocation["address"] = address
+    if seed_batch > 1:
+        invocation["seed_batch"] = seed_batch
     log.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    results = ray_launcher(todo, workers, address) if launcher == "ray" else local_launcher(todo, workers)
+    batches = seed_batches(todo, seed_batch)
+    results = ray_launcher(batches, workers, address) if launcher == "ray" else local_launcher(batches, workers)
     with tqdm(total=len(todo), unit="run") as bar:
         for result in results:
             bar.update()

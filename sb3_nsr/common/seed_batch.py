@@ -1,0 +1,245 @@
+"""K runs of one team learner trained in one process, in lockstep, their updates done as one."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.type_aliases import MaybeCallback
+
+from sb3_nsr.common.flat_parameters import FlatParameters
+from sb3_nsr.common.seed_layers import bind_seed_weights, seed_batched_copy
+from sb3_nsr.common.value_decomposition import ValueDecomposition
+
+
+class SeedBatch:
+    """
+    K runs of one learner, each an ordinary learner with its own seed, envs, replay buffer, RNG streams, logger and
+    callbacks, trained in lockstep: every run collects its steps as ``learn`` would, then the runs that are due
+    for an update make it together. An update pays about 2.5 ms of fixed cost (``BENCHMARKS.md``, "Speed") whatever
+    its size; a seed batch pays it once for K runs.
+
+    The K runs' weights are the rows of one tensor, (K, n_weights): each learner's own parameters are views of its
+    row (:meth:`FlatParameters.move_into`), so a learner acts, evaluates and saves as it always does, and each run's
+    zip loads as an ordinary single model. An update evaluates the learner's own loss (:meth:`ValueDecomposition.
+    seed_batched`) on networks with a leading seed dimension (:mod:`sb3_nsr.common.seed_layers`), on the K
+    minibatches concatenated, one loss per run; one backward pass; each run's gradient clipped to its own
+    ``max_grad_norm``; and one step of one optimizer over the K rows. Adam works element by element, with a step
+    count per row, so that step is each run's own Adam step; a learner's optimizer shares its state with the batch's,
+    and saves it.
+
+    A run samples only from its own buffer, with its own generator, and its loss depends only on its own rows: its
+    learning does not depend on which runs share its batch. A run that is not due for an update (still before its
+    ``learning_starts``, or stopped by its callback) gets none: its rows of the batch are filled with another run's
+    minibatch and its loss is left out.
+
+    Example::
+
+        from sb3_nsr import QMIX, SeedBatch
+
+        runs = SeedBatch([QMIX("MlpPolicy", make_vec_env("GridWorldMap1-v0", 4, seed=s), seed=s) for s in range(5)])
+        runs.learn(200_000, callback=[EvalCallback(...) for s in range(5)])
+        runs.learners[3].save("qmix_seed_3")  # loads with QMIX.load, as any QMIX
+
+    The transfer learners batch too: each run's NSR phase (its early end, its automatic tau, its distillation) and
+    DVFT's pre-training are its own, and its updates join the batch's once it is due.
+
+    :param learners: the runs, of one class and the same settings that the update reads
+        (:meth:`ValueDecomposition.update_signature`): any of the six learners
+    """
+
+    def __init__(self, learners: Sequence[ValueDecomposition]) -> None:
+        self.learners = list(learners)
+        check_lockstep(self.learners)
+        n_seeds = len(self.learners)
+        first = self.learners[0]
+        device = first.device
+        # One row per run; the learners' parameters become views of their rows, online and target alike.
+        self.online_weights = th.zeros(n_seeds, first.policy.flat_parameters.flat.numel(), device=device)
+        self.target_weights = th.zeros_like(self.online_weights)
+        for k, learner in enumerate(self.learners):
+            learner.policy.flat_parameters.move_into(self.online_weights[k], learner.policy.optimizer)
+            FlatParameters(learner.q_net_target).move_into(self.target_weights[k])
+            learner.q_net.agents.reset_numpy_heads()  # acting reads the weights in place: in their new place
+        self._shapes = [p.shape for p in first.q_net.parameters()]
+        self._template = first.q_net
+        self.q_net = seed_batched_copy(first.q_net, n_seeds)
+        self.q_net_target = seed_batched_copy(first.q_net_target, n_seeds)
+        self._online_leaves: list[th.Tensor] = []
+        self._rows = [learner.policy.flat_parameters.flat for learner in self.learners]
+        self.optimizer = first.policy.optimizer_class(self._rows, lr=first.policy.optimizer.param_groups[0]["lr"],
+                                                      **first.policy.optimizer_kwargs)  # fmt: skip
+        for row, learner in zip(self._rows, self.learners):
+            self.optimizer.state[row] = learner.policy.optimizer.state[row]  # one state, in both optimizers
+
+    @property
+    def n_seeds(self) -> int:
+        return len(self.learners)
+
+    def learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback | Sequence[MaybeCallback] = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SeedBatch:
+        """
+        SB3's ``learn`` for each run (``OffPolicyAlgorithm.learn``: its ``_setup_learn``, ``collect_rollouts`` and
+        callbacks), the K runs in turn at every step, their updates made together (:meth:`train`).
+
+        :param callback: one callback per run (a list of K), or none
+        :param progress_bar: a progress bar of the first run (the others keep its pace)
+        """
+        callbacks = list(callback) if isinstance(callback, Sequence) else [callback] * self.n_seeds
+        if len(callbacks) != self.n_seeds:
+            raise ValueError(f"Give one callback per run: {self.n_seeds} runs, {len(callbacks)} callbacks")
+        totals = []
+        for k, learner in enumerate(self.learners):
+            total, callbacks[k] = learner._setup_learn(total_timesteps, callbacks[k], reset_num_timesteps,
+                                                       tb_log_name or type(learner).__name__, progress_bar and k == 0)  # fmt: skip
+            callbacks[k].on_training_start(locals(), globals())
+            totals.append(total)
+        running = [learner.num_timesteps < total for learner, total in zip(self.learners, totals)]
+        while any(running):
+            due: dict[int, int] = {}
+            for k, learner in enumerate(self.learners):
+                if not running[k]:
+                    continue
+                rollout = learner.collect_rollouts(learner.env, train_freq=learner.train_freq, action_noise=learner.action_noise,
+                                                   callback=callbacks[k], learning_starts=learner.learning_starts,
+                                                   replay_buffer=learner.replay_buffer, log_interval=log_interval)  # fmt: skip
+                if not rollout.continue_training:
+                    running[k] = False
+                    continue
+                if learner.num_timesteps > 0 and learner.num_timesteps > learner.learning_starts:
+                    gradient_steps = learner.gradient_steps if learner.gradient_steps >= 0 else rollout.episode_timesteps
+                    if gradient_steps > 0:
+                        due[k] = gradient_steps
+                running[k] = learner.num_timesteps < totals[k]
+            if due:
+                self.train(due)
+        for callback_k in callbacks:
+            callback_k.on_training_end()
+        return self
+
+    def train(self, gradient_steps: dict[int, int]) -> None:
+        """
+        The updates that the runs ``gradient_steps`` names are due for (run index -> number of gradient steps, as
+        ``ValueDecomposition.train`` would make them), made together, with each run's own logging.
+        """
+        steps = set(gradient_steps.values())
+        if len(steps) != 1:
+            raise ValueError(f"The runs of a seed batch update in lockstep; due for different numbers of gradient steps: {gradient_steps}")
+        n_steps = steps.pop()
+        due = sorted(gradient_steps)
+        due = [k for k in due if self.learners[k].ready_to_update()]
+        if not due:
+            return
+        if len({self.learners[k].loss_state() for k in due}) != 1:
+            raise ValueError("The runs updated together must be in the same phase of their loss, got "
+                             f"{ {k: self.learners[k].loss_state() for k in due} }")  # fmt: skip
+        for k in due:
+            learner = self.learners[k]
+            learner.policy.set_training_mode(True)
+            learner._update_learning_rate(learner.policy.optimizer)
+        learning_rates = {self.learners[k].policy.optimizer.param_groups[0]["lr"] for k in due}
+        if len(learning_rates) != 1:
+            raise ValueError(f"The runs of a seed batch share one learning rate at each update, got {sorted(learning_rates)}")
+        self.optimizer.param_groups[0]["lr"] = learning_rates.pop()
+        first = self.learners[0]
+        learns = th.zeros(self.n_seeds, device=first.device)
+        learns[due] = 1.0
+        losses = []
+        for _ in range(n_steps):
+            samples = {k: self.learners[k].replay_buffer.sample(first.batch_size, env=self.learners[k]._vec_normalize_env) for k in due}
+            minibatch = concatenate([samples.get(k, samples[due[0]]) for k in range(self.n_seeds)])
+            self._bind_weights()
+            # The loss of a run that is due; the batch's other rows carry a due run's minibatch, their loss left out.
+            proxy = self.learners[due[0]]
+            loggers = [learner.logger if k in due else None for k, learner in enumerate(self.learners)]
+            with proxy.seed_batched(self.q_net, self.q_net_target, loggers):
+                run_losses = proxy.compute_loss(minibatch)
+            run_losses = run_losses.reshape(-1) if self.n_seeds == 1 else run_losses  # one run: the learner's own number
+            if run_losses.shape != (self.n_seeds,):
+                raise ValueError(f"{type(proxy).__name__}.compute_loss gave a loss of shape {tuple(run_losses.shape)} in a "
+                                 f"seed batch of {self.n_seeds}: one per run is needed (ValueDecomposition.regression_loss)")  # fmt: skip
+            losses.append(run_losses.detach())
+            self.gradient_step((run_losses * learns).sum(), due)
+        losses_by_run = th.stack(losses).mean(dim=0).tolist()
+        for k in due:
+            learner = self.learners[k]
+            learner._n_updates += n_steps
+            learner.logger.record("train/n_updates", learner._n_updates, exclude="tensorboard")
+            learner.logger.record("train/loss", losses_by_run[k])
+
+    def _bind_weights(self) -> None:
+        # Each parameter's K copies, contiguous, as the seed-batched networks read them (a slice of the rows is
+        # strided, which the batched products would copy on every call): one copy per update of the K runs' weights.
+        # The online ones are leaves of autograd, whose gradients become the rows' (gradient_step).
+        self._online_leaves = [weights.detach().requires_grad_() for weights in per_parameter(self.online_weights, self._shapes)]
+        bind_seed_weights(self.q_net, self._template, self._online_leaves)
+        bind_seed_weights(self.q_net_target, self._template, per_parameter(self.target_weights, self._shapes))
+
+    def gradient_step(self, loss: th.Tensor, due: list[int]) -> None:
+        """One optimizer step of the runs ``due`` on ``loss`` (the sum of their losses), each run's gradient clipped
+        to its own ``max_grad_norm`` as ``ValueDecomposition.gradient_step`` clips one run's."""
+        loss.backward()
+        gradients = th.cat([leaf.grad.reshape(self.n_seeds, -1) if leaf.grad is not None else leaf.new_zeros(self.n_seeds, leaf[0].numel())
+                            for leaf in self._online_leaves], dim=1)  # fmt: skip
+        max_norms = th.tensor([learner.max_grad_norm for learner in self.learners], device=gradients.device)
+        norms = th.linalg.vector_norm(gradients, dim=1)
+        gradients.mul_((max_norms / (norms + 1e-6)).clamp(max=1.0).unsqueeze(1))
+        for k, row in enumerate(self._rows):
+            row.grad = gradients[k] if k in due else None
+        self.optimizer.step()
+
+
+def per_parameter(rows: th.Tensor, shapes: Sequence[th.Size]) -> list[th.Tensor]:
+    """The K rows' slices of each parameter, (K, *shape): views, in the order the rows lay the parameters out."""
+    views, offset = [], 0
+    for shape in shapes:
+        size = int(np.prod(shape))
+        views.append(rows[:, offset : offset + size].view(rows.shape[0], *shape))
+        offset += size
+    return views
+
+
+def concatenate(samples: Sequence[Any]) -> Any:
+    """K minibatches (SB3's sample tuples, of tensors or dicts of tensors) as one, seed-major along the batch axis."""
+    fields = []
+    for values in zip(*samples):
+        if isinstance(values[0], dict):
+            fields.append({key: th.cat([value[key] for value in values]) for key in values[0]})
+        elif values[0] is None:
+            fields.append(None)
+        else:
+            fields.append(th.cat(values))
+    return type(samples[0])(*fields)
+
+
+def batchable(model_class: type) -> bool:
+    """Whether runs of ``model_class`` can train as a seed batch: ValueDecomposition's learners whose update is its
+    own (``train``), with a loss per run under :meth:`ValueDecomposition.seed_batched` (all six of this library)."""
+    return isinstance(model_class, type) and issubclass(model_class, ValueDecomposition) and model_class.train is ValueDecomposition.train
+
+
+def check_lockstep(learners: Sequence[ValueDecomposition]) -> None:
+    """Raise a ``ValueError`` that says what differs unless the learners can update as one."""
+    if not learners:
+        raise ValueError("A seed batch needs at least one learner")
+    if len({id(learner) for learner in learners}) != len(learners):
+        raise ValueError("A learner appears twice in the seed batch")
+    for learner in learners:
+        if not batchable(type(learner)):
+            raise ValueError(f"A seed batch trains learners whose update is ValueDecomposition's own, not {type(learner).__name__}")
+        if learner.replay_buffer is None:
+            raise ValueError("A seed batch's learners must be set up (built with _init_setup_model=True)")
+    first = learners[0].update_signature()
+    for k, learner in enumerate(learners[1:], start=1):
+        differs = [key for key, value in learner.update_signature().items() if value != first[key]]
+        if differs:
+            raise ValueError(f"The runs of a seed batch must share what the update reads; run {k} differs from run 0 in {differs}")
