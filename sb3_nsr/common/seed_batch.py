@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.type_aliases import MaybeCallback
 
@@ -63,11 +62,12 @@ class SeedBatch:
             learner.policy.flat_parameters.move_into(self.online_weights[k], learner.policy.optimizer)
             FlatParameters(learner.q_net_target).move_into(self.target_weights[k])
             learner.q_net.agents.reset_numpy_heads()  # acting reads the weights in place: in their new place
-        self._shapes = [p.shape for p in first.q_net.parameters()]
-        self._template = first.q_net
+        # The seed-batched networks read views of the rows, so that every step of the optimizer shows at once; the
+        # online ones are leaves of autograd.
         self.q_net = seed_batched_copy(first.q_net, n_seeds)
         self.q_net_target = seed_batched_copy(first.q_net_target, n_seeds)
-        self._online_leaves: list[th.Tensor] = []
+        self._online_leaves = bind_seed_weights(self.q_net, first.q_net, self.online_weights, requires_grad=True)
+        bind_seed_weights(self.q_net_target, first.q_net_target, self.target_weights)
         self._rows = [learner.policy.flat_parameters.flat for learner in self.learners]
         self.optimizer = first.policy.optimizer_class(self._rows, lr=first.policy.optimizer.param_groups[0]["lr"],
                                                       **first.policy.optimizer_kwargs)  # fmt: skip
@@ -157,7 +157,6 @@ class SeedBatch:
         for _ in range(n_steps):
             samples = {k: self.learners[k].replay_buffer.sample(first.batch_size, env=self.learners[k]._vec_normalize_env) for k in due}
             minibatch = concatenate([samples.get(k, samples[due[0]]) for k in range(self.n_seeds)])
-            self._bind_weights()
             # The loss of a run that is due; the batch's other rows carry a due run's minibatch, their loss left out.
             proxy = self.learners[due[0]]
             loggers = [learner.logger if k in due else None for k, learner in enumerate(self.learners)]
@@ -176,18 +175,13 @@ class SeedBatch:
             learner.logger.record("train/n_updates", learner._n_updates, exclude="tensorboard")
             learner.logger.record("train/loss", losses_by_run[k])
 
-    def _bind_weights(self) -> None:
-        # Each parameter's K copies, contiguous, as the seed-batched networks read them (a slice of the rows is
-        # strided, which the batched products would copy on every call): one copy per update of the K runs' weights.
-        # The online ones are leaves of autograd, whose gradients become the rows' (gradient_step).
-        self._online_leaves = [weights.detach().requires_grad_() for weights in per_parameter(self.online_weights, self._shapes)]
-        bind_seed_weights(self.q_net, self._template, self._online_leaves)
-        bind_seed_weights(self.q_net_target, self._template, per_parameter(self.target_weights, self._shapes))
-
     def gradient_step(self, loss: th.Tensor, due: list[int]) -> None:
         """One optimizer step of the runs ``due`` on ``loss`` (the sum of their losses), each run's gradient clipped
         to its own ``max_grad_norm`` as ``ValueDecomposition.gradient_step`` clips one run's."""
+        for leaf in self._online_leaves:
+            leaf.grad = None
         loss.backward()
+        # The runs' gradients as rows, (K, n_weights), laid out as their weights are.
         gradients = th.cat([leaf.grad.reshape(self.n_seeds, -1) if leaf.grad is not None else leaf.new_zeros(self.n_seeds, leaf[0].numel())
                             for leaf in self._online_leaves], dim=1)  # fmt: skip
         max_norms = th.tensor([learner.max_grad_norm for learner in self.learners], device=gradients.device)
@@ -196,16 +190,6 @@ class SeedBatch:
         for k, row in enumerate(self._rows):
             row.grad = gradients[k] if k in due else None
         self.optimizer.step()
-
-
-def per_parameter(rows: th.Tensor, shapes: Sequence[th.Size]) -> list[th.Tensor]:
-    """The K rows' slices of each parameter, (K, *shape): views, in the order the rows lay the parameters out."""
-    views, offset = [], 0
-    for shape in shapes:
-        size = int(np.prod(shape))
-        views.append(rows[:, offset : offset + size].view(rows.shape[0], *shape))
-        offset += size
-    return views
 
 
 def concatenate(samples: Sequence[Any]) -> Any:

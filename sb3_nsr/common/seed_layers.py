@@ -11,6 +11,7 @@ seed dimension and does one batched product where the K networks would do K.
 from __future__ import annotations
 
 import copy
+import math
 
 import torch as th
 from torch import nn
@@ -58,28 +59,30 @@ class SeedConv2d(nn.Module):
 class SeedStackedMLP(nn.Module):
     """
     :class:`StackedMLP` of K runs. Its input is laid out by network first, (n_networks, K * batch, in), as the
-    agents' networks call it; layer ``j``'s weights are ``weights[j]``, (K, n_networks, out, in).
+    agents' networks call it; network ``i``'s weights at layer ``j`` are ``weights[j][i]``, (K, out, in).
     """
 
     def __init__(self, stacked: StackedMLP, n_seeds: int) -> None:
         super().__init__()
         self.n_seeds = n_seeds
         self.activation = stacked.activation
-        self.weights: list[th.Tensor | None] = [None] * len(stacked.weights)
-        self.biases: list[th.Tensor | None] = [None] * len(stacked.biases)
+        self.weights: list[list[th.Tensor]] = [[] for _ in stacked.weights]
+        self.biases: list[list[th.Tensor]] = [[] for _ in stacked.biases]
 
     def forward(self, inputs: th.Tensor) -> th.Tensor:
         n_networks, rows, _ = inputs.shape
-        # (n_networks * K, batch, in): network i's rows of seed k are matrix i * K + k, without a copy.
-        x = inputs.reshape(n_networks * self.n_seeds, rows // self.n_seeds, -1)
-        last = len(self.weights) - 1
-        for j, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            weight = weight.transpose(0, 1).reshape(n_networks * self.n_seeds, *weight.shape[2:])
-            bias = bias.transpose(0, 1).reshape(n_networks * self.n_seeds, 1, -1)
-            x = th.baddbmm(bias, x, weight.transpose(1, 2))
-            if j < last:
-                x = self.activation(x)
-        return x.reshape(n_networks, rows, -1)
+        # Network by network: network i's input, (K * batch, in), is a view (K, batch, in) with one stride per seed,
+        # as a batched product takes it. The (n_networks x K) matrices at once would need a copy of the input and
+        # of the weights at every layer, which costs more than the few extra calls (2 or 3 agents).
+        outputs = []
+        for i in range(n_networks):
+            x = inputs[i].reshape(self.n_seeds, rows // self.n_seeds, -1)
+            for j, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+                x = th.baddbmm(bias[i].unsqueeze(1), x, weight[i].transpose(1, 2))
+                if j < len(self.weights) - 1:
+                    x = self.activation(x)
+            outputs.append(x.reshape(rows, -1))
+        return th.stack(outputs)
 
 
 def seed_batched_copy(network: nn.Module, n_seeds: int) -> nn.Module:
@@ -106,15 +109,36 @@ def seed_batched_copy(network: nn.Module, n_seeds: int) -> nn.Module:
     return batched
 
 
-def bind_seed_weights(batched: nn.Module, network: nn.Module, seed_weights: list[th.Tensor]) -> None:
+def bind_seed_weights(batched: nn.Module, network: nn.Module, rows: th.Tensor, requires_grad: bool = False) -> list[th.Tensor]:
     """
-    Give ``batched`` (a :func:`seed_batched_copy` of ``network``) its weights: ``seed_weights[i]`` holds the K runs'
-    values of ``network``'s ``i``-th parameter, (K, *shape), in the order of ``network.parameters()``.
+    Give ``batched`` (a :func:`seed_batched_copy` of ``network``) the K runs' weights: row ``k`` of ``rows``,
+    (K, n_weights), holds run ``k``'s parameters flattened in the order of ``network.parameters()``, as
+    :class:`sb3_nsr.common.flat_parameters.FlatParameters` lays them out. The layers read views of the rows, so
+    that a change of the rows shows at once; a :class:`StackedMLP`'s weights are one view per network, so that each
+    network's gradient is its own tensor.
+
+    :param requires_grad: make the views leaves of autograd (the online network's)
+    :return: the views, in the order of the rows' layout: their gradients, each reshaped (K, -1), concatenated, are
+        the rows' gradients
     """
-    for (name, _), weights in zip(network.named_parameters(), seed_weights, strict=True):
+    n_seeds, views, offset = rows.shape[0], [], 0
+
+    def view(shape: tuple[int, ...]) -> th.Tensor:
+        nonlocal offset
+        size = math.prod(shape)
+        weights = rows[:, offset : offset + size].view(n_seeds, *shape)
+        offset += size
+        views.append(weights.requires_grad_() if requires_grad else weights)
+        return weights
+
+    for name, parameter in network.named_parameters():
         owner_name, _, attribute = name.rpartition(".")
         stacked_name, _, kind = owner_name.rpartition(".")
         if kind in ("weights", "biases") and isinstance(network.get_submodule(stacked_name), StackedMLP):
-            getattr(batched.get_submodule(stacked_name), kind)[int(attribute)] = weights
+            per_network = [view(tuple(parameter.shape[1:])) for _ in range(parameter.shape[0])]
+            getattr(batched.get_submodule(stacked_name), kind)[int(attribute)] = per_network
         else:
-            setattr(batched.get_submodule(owner_name), attribute, weights)
+            setattr(batched.get_submodule(owner_name), attribute, view(tuple(parameter.shape)))
+    if offset != rows.shape[1]:
+        raise ValueError(f"The rows hold {rows.shape[1]} weights, the network {offset}")
+    return views
