@@ -93,10 +93,12 @@ def test_a_seeds_run_is_the_same_whichever_seeds_share_its_batch() -> None:
 def test_runs_that_start_learning_at_different_steps() -> None:
     # A run before its learning_starts gets no update (its rows are left out of the step, Adam's too), as alone; the
     # NSR phase of a transfer learner ends at a step of each run's own in the same way.
-    batch = SeedBatch([run(VDN, 0, learning_starts=50), run(VDN, 1, learning_starts=200)]).learn(TOTAL_STEPS)
-    assert batch.learners[0]._n_updates > batch.learners[1]._n_updates
-    assert_same_weights(batch.learners[0], trained_alone(VDN, 0, learning_starts=50))
-    assert_same_weights(batch.learners[1], trained_alone(VDN, 1, learning_starts=200))
+    # Two of three due: the batch's update, the third run's rows filled and left out; then all three.
+    starts = {0: 50, 1: 50, 2: 200}
+    batch = SeedBatch([run(VDN, seed, learning_starts=start) for seed, start in starts.items()]).learn(TOTAL_STEPS)
+    assert batch.fewest_batched == 2 and batch.learners[0]._n_updates > batch.learners[2]._n_updates
+    for seed, start in starts.items():
+        assert_same_weights(batch.learners[seed], trained_alone(VDN, seed, learning_starts=start))
 
 
 def test_a_run_stopped_by_its_callback_leaves_the_others_running() -> None:

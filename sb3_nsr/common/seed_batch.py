@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -31,8 +32,9 @@ class SeedBatch:
 
     A run samples only from its own buffer, with its own generator, and its loss depends only on its own rows: its
     learning does not depend on which runs share its batch. A run that is not due for an update (still before its
-    ``learning_starts``, or stopped by its callback) gets none: its rows of the batch are filled with another run's
-    minibatch and its loss is left out.
+    ``learning_starts`` or in its NSR phase, or stopped by its callback) gets none: its rows of the batch are filled
+    with another run's minibatch and its loss is left out. When fewer than half the runs are due
+    (:attr:`fewest_batched`), those update one by one, each through its own ``train``.
 
     Example::
 
@@ -77,6 +79,13 @@ class SeedBatch:
     @property
     def n_seeds(self) -> int:
         return len(self.learners)
+
+    @property
+    def fewest_batched(self) -> int:
+        """The fewest runs due at once that update together; fewer update one by one. An update of the K rows costs
+        what 2 to 3.3 updates of one run cost at K = 5 (``BENCHMARKS.md``, "Five seeds in one process"), whatever
+        the number of runs due, so below half of K the runs' own updates cost less."""
+        return max(2, math.ceil(self.n_seeds / 2))
 
     def learn(
         self,
@@ -131,14 +140,15 @@ class SeedBatch:
         The updates that the runs ``gradient_steps`` names are due for (run index -> number of gradient steps, as
         ``ValueDecomposition.train`` would make them), made together, with each run's own logging.
         """
-        steps = set(gradient_steps.values())
+        due = [k for k in sorted(gradient_steps) if self.learners[k].ready_to_update()]
+        if len(due) < self.fewest_batched:
+            for k in due:  # each run's own update, through its own optimizer (whose state the batch's shares)
+                self.learners[k].train(gradient_steps[k], self.learners[k].batch_size)
+            return
+        steps = {gradient_steps[k] for k in due}
         if len(steps) != 1:
             raise ValueError(f"The runs of a seed batch update in lockstep; due for different numbers of gradient steps: {gradient_steps}")
         n_steps = steps.pop()
-        due = sorted(gradient_steps)
-        due = [k for k in due if self.learners[k].ready_to_update()]
-        if not due:
-            return
         if len({self.learners[k].loss_state() for k in due}) != 1:
             raise ValueError("The runs updated together must be in the same phase of their loss, got "
                              f"{ {k: self.learners[k].loss_state() for k in due} }")  # fmt: skip
