@@ -180,7 +180,7 @@ def test_small_budget_end_to_end_and_resume(tmp_path, capsys):
     for path in results:
         result = json.loads(path.read_text())
         assert result["steps"] >= benchmark.SMALL_BUDGET["n_timesteps"]
-        assert result["seed_batch"] == (2 if result["algo"] in ("vdn", "qmix") else 1)  # both seeds in one process
+        assert result["seed_batch"] == 2  # both seeds in one process
         evaluations = np.load(path.parent / "evaluations.npz")
         assert len(evaluations["timesteps"]) == benchmark.N_EVALUATIONS
         team_alone = path.parent / benchmark.TEAM_ALONE / "evaluations.npz"
@@ -382,9 +382,9 @@ def test_a_labels_seeds_run_as_one_seed_batch_and_write_what_runs_alone_write(tm
     experiments = tuple(e for e in benchmark.SUITES["paper"] if e.name == "grid_map1")
     jobs = benchmark.plan(experiments, 3, "small", tmp_path / "batched", algos=["qmix", "nsr_qmix"])
     batches = benchmark.seed_batches(jobs, 2)
-    # Up to two seeds of a label together, in the order of their first seeds; the transfer learners seed by seed.
+    # Up to two seeds of a label together, in the order of their first seeds.
     assert [[(job.algo, job.seed) for job in batch] for batch in batches] == [
-        [("qmix", 0), ("qmix", 1)], [("qmix", 2)], [("nsr_qmix", 0)], [("nsr_qmix", 1)], [("nsr_qmix", 2)]]
+        [("qmix", 0), ("qmix", 1)], [("qmix", 2)], [("nsr_qmix", 0), ("nsr_qmix", 1)], [("nsr_qmix", 2)]]
     results = benchmark.run_batch(batches[0])
     assert [result["seed_batch"] for result in results] == [2, 2]
     alone_dir = tmp_path / "alone"

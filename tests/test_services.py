@@ -108,7 +108,9 @@ def suite(*args: str) -> subprocess.CompletedProcess:
 @pytest.mark.timeout(900)
 def test_the_small_suite_on_a_local_ray_instance(tmp_path):
     """Ray's run folders hold what the local launcher's hold, file for file and value for value."""
-    argv = ["--only", "grid_map1", "--algos", "vdn", "nsr_vdn", "--budget", "small", "--seeds", "2", "--workers", "2"]
+    # The seeds of a label as one seed batch: a batch is one Ray task, whose folders come back one per seed.
+    argv = ["--only", "grid_map1", "--algos", "vdn", "nsr_vdn", "--budget", "small", "--seeds", "2", "--workers", "2",
+            "--seed-batch", "2"]  # fmt: skip
     on_ray = suite(*argv, "--launcher", "ray", "--out", str(tmp_path / "ray"))
     assert on_ray.returncode == 0, on_ray.stderr
     assert benchmark.main([*argv, "--out", str(tmp_path / "local")]) == 0

@@ -1,10 +1,11 @@
 """The paper's experiments on our tasks, in one command: learning curves, tables and figures.
 
-    python -m zoo.benchmark --suite paper [--seeds 5] [--budget small|full] [--workers 2] [--out DIR]
+    python -m zoo.benchmark --suite paper [--seeds 5] [--budget small|full] [--workers 2] [--seed-batch K] [--out DIR]
                             [--only grid_map1 ...] [--algos nsr_vdn ...] [-params k:v ...] [--report-only]
                             [--threshold-from benchmarks/paper_full] [--launcher local|ray [--address auto]]
 
-Each experiment trains every algorithm on one task, each seed in its own process (``--workers`` at a time),
+Each experiment trains every algorithm on one task, each seed in its own process (``--workers`` at a time;
+with ``--seed-batch K``, up to K seeds of a label in one process, as one :class:`sb3_nsr.SeedBatch`),
 or as one task of a Ray cluster (``--launcher ray``, :func:`ray_launcher`: the same folders and resuming),
 from the algorithm's shipped entry of ``hyperparams/<algo>.yml``. The total steps include the NSR phase and
 DVFT's pre-training, as in the paper. Every ``budget / 20`` steps the greedy team plays evaluation episodes;

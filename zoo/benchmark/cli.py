@@ -24,8 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", choices=("small", "full"), default="full")
     parser.add_argument("--workers", type=int, default=2, help="runs at a time (with --launcher ray, the local instance's CPUs)")
     parser.add_argument("--seed-batch", type=int, default=1, metavar="K",
-                        help="train up to K seeds of a label in one process, as one seed batch (VDN and QMIX; "
-                        "sb3_nsr.common.seed_batch.SeedBatch); resuming stays per seed")
+                        help="train up to K seeds of a label in one process, as one seed batch "
+                        "(sb3_nsr.SeedBatch); resuming stays per seed")
     parser.add_argument("--launcher", choices=("local", "ray"), default="local",
                         help="a local process pool, or one Ray task per run (pip install 'sb3-nsr[distributed]')")
     parser.add_argument("--address", default=None, help="with --launcher ray: the cluster (auto, or host:port); "

@@ -99,7 +99,7 @@ def seed_batches(jobs: list[Job], seed_batch: int) -> list[tuple[Job, ...]]:
     """
     The jobs in batches of up to ``seed_batch`` seeds of one label (one experiment, one variant), in the order of
     their first seeds; a label whose learner cannot train as a seed batch (:func:`sb3_nsr.common.seed_batch.batchable`:
-    the transfer learners, for now) runs seed by seed.
+    a registered algorithm with an update of its own) runs seed by seed.
     """
     from sb3_nsr.common.seed_batch import batchable
     from zoo.registry import ALGOS
