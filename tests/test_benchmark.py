@@ -85,8 +85,9 @@ def test_rerun_table_by_hand():
     there = {"vdn": timed(curves([[-9, -3, -3, -3], [-9, -1, -1, -1], [-9, -2, -2, -2]], "vdn"), [100.0, 110.0, 120.0]),
              "qmix": timed(curves([[-9, -2, -2, -2], [-9, -2.5, -2.5, -2.5]], "qmix"), [50.0, 50.0])}
     here = {"vdn": timed(curves([[-9, -4, -4, -4], [-9, -1.5, -1.5, -1.5]], "vdn"), [80.0, 90.0]),  # mean -2.75: inside
-            "qmix": timed(curves([[-9, 0, 0, 0]], "qmix"), [40.0]),  # 0: above both of its seeds
+            "qmix": timed(curves([[-9, 0, 0, 0]], "qmix"), [80.0]),  # 0: above both of its seeds
             "nsr_vdn": timed(curves([[-9, 0, 0, 0]], "nsr_vdn"), [10.0])}  # not run there: no row
+    here["qmix"].results[0]["seed_batch"] = 2  # trained beside another seed in one process of 80 s: its share is 40 s
     lines = benchmark.rerun_table(here, there, Path("old"))
     assert lines[0].startswith("Against `old`, the runs of both folders")
     rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ") for line in lines[4:]}

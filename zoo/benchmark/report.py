@@ -143,7 +143,8 @@ def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source:
     each row also gives the two-sided Mann-Whitney U test's p-value of the two folders' seeds (scipy's exact test
     where no return is tied, its normal approximation otherwise). With 5 seeds a side it reaches 0.008, where every
     seed of one folder ends above every seed of the other. Seconds per run compare across folders only where both
-    ran on the same machine on the same day: this machine's speed moves between days.
+    ran on the same machine on the same day: this machine's speed moves between days. A run of a seed batch counts
+    its share of the batch's process (:func:`process_seconds`).
     """
     from scipy.stats import mannwhitneyu
 
@@ -152,7 +153,7 @@ def rerun_table(curves: dict[str, Curves], reference: dict[str, Curves], source:
         if (old := reference.get(label)) is None:
             continue
         new_mean, low, high = float(c.final.mean()), float(old.final.min()), float(old.final.max())
-        seconds = [np.mean([r["seconds"] for r in runs.results]) for runs in (old, c)]
+        seconds = [np.mean([process_seconds(r) for r in runs.results]) for runs in (old, c)]
         p_value = mannwhitneyu(c.final, old.final).pvalue
         rows.append(f"| {label} | {len(old.results)} / {len(c.results)} | {old.final.mean():.2f} +- {old.final.std():.2f} "
                     f"| {low:.2f} to {high:.2f} | {new_mean:.2f} +- {c.final.std():.2f} "
@@ -377,9 +378,16 @@ def similarity_figures(out: Path, experiments: tuple[Experiment, ...]) -> list[s
     return lines
 
 
+def process_seconds(result: dict[str, Any]) -> float:
+    """The process time a run used: its seconds, or its share of them where it trained in a seed batch, whose
+    runs all record the batch's wall time."""
+    return result["seconds"] / result.get("seed_batch", 1)
+
+
 def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
-    """Training steps per second of every algorithm on every task (median over its runs), where the suite's
-    process time went, and the wall time of its invocations."""
+    """Training steps per second of every algorithm on every task (median over its runs; a run of a seed batch:
+    its steps over the batch's wall time), where the suite's process time went (:func:`process_seconds`), and the
+    wall time of its invocations."""
     results = [json.loads(p.read_text()) for p in sorted(out.glob("runs/*/*/seed_*/result.json"))]
     envs = list(dict.fromkeys(e.env_id for e in experiments))
     lines = ["| algo | " + " | ".join(f"`{env}`" for env in envs) + " |", "|---|" + "---:|" * len(envs)]
@@ -388,12 +396,12 @@ def time_table(out: Path, experiments: tuple[Experiment, ...]) -> list[str]:
         lines.append(f"| {algo} | " + " | ".join(f"{np.median(s):,.0f}" if s else "" for s in speeds) + " |")
     lines += ["", "| experiment | finished runs | process-hours |", "|---|---:|---:|"]
     for experiment in experiments:
-        seconds = [r["seconds"] for r in results if r["experiment"] == experiment.name]
+        seconds = [process_seconds(r) for r in results if r["experiment"] == experiment.name]
         lines.append(f"| {experiment.name} | {len(seconds)} | {sum(seconds) / 3600:.2f} |")
     wall = [json.loads(p.read_text()) for p in sorted(out.glob("invocations/*.json"))]
     sessions = ", ".join(f"{w['wall_s'] / 60:.0f} min, {w['finished_runs']} runs, {launched_by(w)} ({w['date']}"
                          + (f", code {w['code']})" if "code" in w else ")") for w in wall)  # fmt: skip
-    total = sum(r["seconds"] for r in results) / 3600
+    total = sum(process_seconds(r) for r in results) / 3600
     lines += ["", f"{len(results)} runs, {total:.2f} process-hours of training; the invocations took "
               f"{sum(w['wall_s'] for w in wall) / 3600:.2f} h of wall time in all "
               f"({sessions or 'none recorded'})."]  # fmt: skip
