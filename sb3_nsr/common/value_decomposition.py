@@ -276,7 +276,14 @@ class ValueDecomposition(OffPolicyAlgorithm):
         :meth:`seed_batched` evaluates the K minibatches of a seed batch together, shape (K,)."""
         if self.seeds_in_minibatch == 1:
             return LOSSES[self.loss](prediction, target)
-        return LOSSES[self.loss](prediction, target, reduction="none").view(self.seeds_in_minibatch, -1).mean(dim=1)
+        return self.minibatch_mean(LOSSES[self.loss](prediction, target, reduction="none"))
+
+    def minibatch_mean(self, values: th.Tensor) -> th.Tensor:
+        """The mean of ``values`` (one per transition) over the minibatch, or over each run's part of it while
+        :meth:`seed_batched`, shape (K,)."""
+        if self.seeds_in_minibatch == 1:
+            return values.mean()
+        return values.view(self.seeds_in_minibatch, -1).mean(dim=1)
 
     def record_loss_term(self, key: str, value: th.Tensor | float) -> None:
         """Log a term of the loss as its mean over the updates since the last dump: this run's, or while

@@ -123,8 +123,7 @@ class DirectValueTransfer(RoutedTeam):
         # NaN marks an agent whose own episode was over (a robot on its goal): nothing to distil there.
         known = ~th.isnan(replay_data.expert_q_values)
         squared_errors = (((replay_data.expert_q_values.nan_to_num() - chosen) * known) ** 2).sum(dim=1)
-        n_seeds = self.seeds_in_minibatch
-        distillation = squared_errors.mean() if n_seeds == 1 else squared_errors.view(n_seeds, -1).mean(dim=1)
+        distillation = self.minibatch_mean(squared_errors)
         self.record_loss_term("train/distillation_loss", distillation.detach())
         return self.alpha * distillation + (1 - self.alpha) * td_loss
 
