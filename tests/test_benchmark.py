@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sb3_nsr.common.seed_batch import SeedBatch
 from zoo import benchmark
 from zoo.benchmark import Curves, Experiment
 from zoo.hyperparams import load_entry
@@ -396,3 +397,34 @@ def test_a_labels_seeds_run_as_one_seed_batch_and_write_what_runs_alone_write(tm
     np.testing.assert_array_equal(batched["timesteps"], by_itself["timesteps"])
     np.testing.assert_allclose(batched["results"], by_itself["results"])  # the same seed learns the same
     assert json.loads((Path(batches[0][0].run_dir) / "result.json").read_text())["seed_batch"] == 2
+
+
+def test_a_seed_batch_killed_mid_run_is_taken_up_where_it_was_saved(tmp_path, monkeypatch):
+    # NSR-QMIX, with its team-alone evaluations and routing log: killed right after its third save (600 of 2,000
+    # steps, after its NSR phase of 800 began), taken up by the next invocation, it writes what a batch that never
+    # stopped writes.
+    experiments = tuple(e for e in benchmark.SUITES["paper"] if e.name == "grid_map1")
+    straight = benchmark.seed_batches(benchmark.plan(experiments, 2, "small", tmp_path / "straight", algos=["nsr_qmix"]), 2)[0]
+    killed = benchmark.seed_batches(benchmark.plan(experiments, 2, "small", tmp_path / "killed", algos=["nsr_qmix"]), 2)[0]
+    benchmark.run_batch(straight)
+    save = SeedBatch.save
+
+    def save_then_die(batch, path, callbacks=None):
+        save(batch, path, callbacks)
+        if batch.num_timesteps >= 600:
+            raise KeyboardInterrupt("killed")
+
+    monkeypatch.setattr(SeedBatch, "save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        benchmark.run_batch(killed)
+    monkeypatch.setattr(SeedBatch, "save", save)
+    assert benchmark.batch_file(killed).is_file() and not (Path(killed[0].run_dir) / "result.json").exists()
+    results = benchmark.run_batch(killed)
+    assert [result["taken_up_at"] for result in results] == [600, 600] and not benchmark.batch_file(killed).exists()
+    for done, went_straight in zip(killed, straight):
+        for name in ("evaluations.npz", f"{benchmark.TEAM_ALONE}/evaluations.npz", benchmark.ROUTING):
+            resumed, through = (np.load(Path(job.run_dir) / name) for job in (done, went_straight))
+            assert sorted(resumed) == sorted(through)
+            for key in through:
+                np.testing.assert_array_equal(resumed[key], through[key])
+        assert json.loads((Path(done.run_dir) / "result.json").read_text())["steps"] == benchmark.SMALL_BUDGET["n_timesteps"]

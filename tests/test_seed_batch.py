@@ -8,11 +8,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
+from stable_baselines3.common.callbacks import EvalCallback, StopTrainingOnMaxEpisodes
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.monitor import Monitor
 
 import sb3_nsr  # noqa: F401  (registers the ids)
 from learners import DVFT_LEARNERS, ENV_ID, TOTAL_STEPS, TRANSFER_LEARNERS, make_env, small_kwargs
-from sb3_nsr import NSRQMIX, NSRVDN, QMIX, VDN
+from sb3_nsr import DVFTVDN, NSRQMIX, NSRVDN, QMIX, VDN
 from sb3_nsr.common.seed_batch import SeedBatch
 from sb3_nsr.common.value_decomposition import ValueDecomposition
 
@@ -31,6 +33,12 @@ def weights(model: ValueDecomposition) -> th.Tensor:
 
 def trained_alone(model_class: type[ValueDecomposition], seed: int, **kwargs) -> ValueDecomposition:
     return run(model_class, seed, **kwargs).learn(TOTAL_STEPS)
+
+
+def load_results_rows(path: Path) -> list[tuple[str, str]]:
+    """A Monitor file's episodes as (return, length), its header and times left out."""
+    lines = path.read_text().splitlines()[2:]
+    return [tuple(line.split(",")[:2]) for line in lines]
 
 
 def assert_same_weights(batched: ValueDecomposition, alone: ValueDecomposition) -> None:
@@ -137,3 +145,48 @@ def test_a_seed_batch_says_what_differs() -> None:
         SeedBatch([run(NSRQMIX, 0), run(NSRQMIX, 1, expert_margin=0.8)])
     with pytest.raises(ValueError, match="one callback per run"):
         SeedBatch([run(QMIX, 0), run(QMIX, 1)]).learn(10, callback=[None])
+
+
+@pytest.mark.parametrize("model_class, phase_steps", [(QMIX, None), (NSRQMIX, 100), (NSRQMIX, 200), (DVFTVDN, 200)])
+def test_a_batch_saved_mid_run_and_loaded_goes_on_as_one_that_ran_straight_through(tmp_path: Path, model_class, phase_steps) -> None:
+    # Saved at step 152, after the transfer phase (100 steps) or inside it (200: DVFT's pre-training, the NSR phase),
+    # with episodes under way and the runs' Monitor files open; NSR-QMIX with team envs, whose episodes the learner
+    # hands out, and its margin; QMIX with a replay buffer that has wrapped round (60 rows an env, 76 steps).
+    save_at = 152
+    extra = dict(buffer_size=120)
+    if model_class is NSRQMIX:
+        extra = dict(nsr_steps=phase_steps, nsr_team_fraction=0.5, imitation_coef=1.0)
+    elif model_class is DVFTVDN:
+        extra = dict(pretrain_steps=phase_steps)
+
+    def batch(folder: Path) -> tuple[SeedBatch, list[EvalCallback]]:
+        runs, callbacks = [], []
+        for seed in (0, 1):
+            env = make_env(model_class, 2, seed=seed)
+            env.envs = [Monitor(e, str(folder / f"{seed}_{i}")) for i, e in enumerate(env.envs)]
+            runs.append(model_class("MlpPolicy", env, **small_kwargs(model_class, seed=seed, **{**BATCH_KWARGS, **extra})))
+            eval_env = make_vec_env(ENV_ID, 1, seed=100 + seed, env_kwargs=dict(random_starts=True))
+            callbacks.append(EvalCallback(eval_env, n_eval_episodes=2, eval_freq=20, log_path=str(folder / str(seed)), verbose=0))
+        return SeedBatch(runs), callbacks
+
+    straight, callbacks = batch(tmp_path / "straight")
+    straight.learn(TOTAL_STEPS, callback=callbacks)
+    # Saved at save_at steps of a run that learns TOTAL_STEPS (whose schedules are fractions of them); then, as if
+    # killed there, loaded from the file with its callbacks and run to the end.
+    saved, callbacks = batch(tmp_path / "resumed")
+    saved.learn(TOTAL_STEPS, callback=callbacks, save_path=tmp_path / "batch.pt", save_freq=save_at)
+    resumed = SeedBatch.load(tmp_path / "batch.pt")
+    assert resumed.num_timesteps == save_at and resumed.callbacks[1].n_calls == save_at // 2
+    resumed.learn(TOTAL_STEPS - resumed.num_timesteps, callback=resumed.callbacks, reset_num_timesteps=False)
+    for went_on, straight_through in zip(resumed.learners, straight.learners):
+        assert went_on.num_timesteps == straight_through.num_timesteps and went_on._n_updates == straight_through._n_updates > 0
+        th.testing.assert_close(weights(went_on), weights(straight_through), rtol=0, atol=0)
+        np.testing.assert_array_equal(went_on.replay_buffer.actions, straight_through.replay_buffer.actions)
+    for seed in ("0", "1"):  # the whole curve, the evaluations before the save included
+        curves = [np.load(tmp_path / run / seed / "evaluations.npz") for run in ("straight", "resumed")]
+        assert len(curves[0]["timesteps"]) == TOTAL_STEPS // 2 // 20
+        for key in ("timesteps", "results", "ep_lengths"):
+            np.testing.assert_array_equal(curves[0][key], curves[1][key])
+    for name in ("0_0", "1_1"):  # every episode in the resumed run's file, the ones before the save included
+        episodes = [load_results_rows(tmp_path / run / f"{name}.monitor.csv") for run in ("straight", "resumed")]
+        assert episodes[0] == episodes[1] and len(episodes[0]) > 0

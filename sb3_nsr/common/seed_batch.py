@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import math
+import os
+import types
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
+import cloudpickle
+import numpy as np
 import torch as th
+from stable_baselines3.common.buffers import BaseBuffer
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_nsr.common.flat_parameters import FlatParameters
@@ -47,6 +55,13 @@ class SeedBatch:
     The transfer learners batch too: each run's NSR phase (its early end, its automatic tau, its distillation) and
     DVFT's pre-training are its own, and its updates join the batch's once it is due.
 
+    A batch saved mid-run (``learn``'s ``save_path``, :meth:`save`) and loaded (:meth:`load`) goes on exactly where
+    it stopped::
+
+        runs.learn(200_000, save_path="batch.pt", save_freq=10_000)  # killed after 130,000 steps
+        runs = SeedBatch.load("batch.pt")  # the batch at 130,000 steps, its callbacks with it
+        runs.learn(200_000 - runs.num_timesteps, callback=runs.callbacks, reset_num_timesteps=False)
+
     :param learners: the runs, of one class and the same settings that the update reads
         (:meth:`ValueDecomposition.update_signature`): any of the six learners
     """
@@ -54,6 +69,8 @@ class SeedBatch:
     def __init__(self, learners: Sequence[ValueDecomposition]) -> None:
         self.learners = list(learners)
         check_lockstep(self.learners)
+        #: The callbacks saved with the batch (:meth:`load`), one per run; None for a new batch
+        self.callbacks: list[MaybeCallback] | None = None
         n_seeds = len(self.learners)
         first = self.learners[0]
         device = first.device
@@ -76,9 +93,53 @@ class SeedBatch:
         for row, learner in zip(self._rows, self.learners):
             self.optimizer.state[row] = learner.policy.optimizer.state[row]  # one state, in both optimizers
 
+    def save(self, path: str | os.PathLike, callbacks: Sequence[MaybeCallback] | None = None) -> None:
+        """
+        The whole batch as it stands, to go on from exactly there (:meth:`load`): every run with its envs in the
+        middle of their episodes, its replay buffer, its numpy and torch streams, its transfer phase and its
+        optimizer's state. A run's zip (``learners[k].save``) holds what SB3 saves, weights, optimizer and settings:
+        a run loaded from it starts new episodes, and its streams start again from its seed. Loggers are left out,
+        since their files are the caller's; the runs' Monitor files are cut back on load to the episodes they held
+        at the save, and appended to.
+
+        :param path: the file (``torch.save``'s format)
+        :param callbacks: one per run, saved with the runs (their counters, an ``EvalCallback``'s evaluations and
+            eval envs), to go on with them: :attr:`callbacks` of the loaded batch
+        """
+        # One pickle of the K runs: tensors that share storage (a run's parameters are views of its row) and objects
+        # that several parts hold (the stream that the buffer and the exploration share, a callback's model) stay
+        # shared. Written next to its place and then moved there, so that a process killed while writing leaves the
+        # last file whole.
+        part = f"{os.fspath(path)}.part"
+        th.save({"learners": self.learners, "callbacks": None if callbacks is None else list(callbacks)}, part,
+                pickle_module=RUN_PICKLING)  # fmt: skip
+        os.replace(part, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SeedBatch:
+        """
+        The batch that :meth:`save` wrote, to go on with ``learn(remaining_steps, callback=batch.callbacks,
+        reset_num_timesteps=False)``: it learns as the batch that was saved would have learnt on. Each run and
+        callback logs as ``learn`` sets it up (SB3's default logger) unless the run is given one again
+        (``learners[k].set_logger``).
+
+        :param path: a file of :meth:`save`
+        """
+        saved = th.load(path, weights_only=False)
+        for learner in saved["learners"]:
+            learner._custom_logger = False
+        batch = cls(saved["learners"])
+        batch.callbacks = saved["callbacks"]
+        return batch
+
     @property
     def n_seeds(self) -> int:
         return len(self.learners)
+
+    @property
+    def num_timesteps(self) -> int:
+        """The most steps any run has taken (the runs step in lockstep: they differ only once one has stopped)."""
+        return max(learner.num_timesteps for learner in self.learners)
 
     @property
     def fewest_batched(self) -> int:
@@ -95,6 +156,8 @@ class SeedBatch:
         tb_log_name: str | None = None,
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
+        save_path: str | os.PathLike | None = None,
+        save_freq: int = 0,
     ) -> SeedBatch:
         """
         SB3's ``learn`` for each run (``OffPolicyAlgorithm.learn``: its ``_setup_learn``, ``collect_rollouts`` and
@@ -102,10 +165,15 @@ class SeedBatch:
 
         :param callback: one callback per run (a list of K), or none
         :param progress_bar: a progress bar of the first run (the others keep its pace)
+        :param save_path: where to write the batch as it stands (:meth:`save`) every ``save_freq`` steps of a run,
+            each time in place of the last: a batch killed mid-run goes on from there (:meth:`load`), as if it had
+            not stopped, since the file is written between two iterations of the loop below
+        :param save_freq: steps of a run between two saves (0: none)
         """
         callbacks = list(callback) if isinstance(callback, Sequence) else [callback] * self.n_seeds
         if len(callbacks) != self.n_seeds:
             raise ValueError(f"Give one callback per run: {self.n_seeds} runs, {len(callbacks)} callbacks")
+        given = list(callbacks)  # what save writes: SB3's wrappers (the progress bar) are the learn call's own
         totals = []
         for k, learner in enumerate(self.learners):
             total, callbacks[k] = learner._setup_learn(total_timesteps, callbacks[k], reset_num_timesteps,
@@ -113,6 +181,7 @@ class SeedBatch:
             callbacks[k].on_training_start(locals(), globals())
             totals.append(total)
         running = [learner.num_timesteps < total for learner, total in zip(self.learners, totals)]
+        saved_at = self.num_timesteps
         while any(running):
             due: dict[int, int] = {}
             for k, learner in enumerate(self.learners):
@@ -131,6 +200,9 @@ class SeedBatch:
                 running[k] = learner.num_timesteps < totals[k]
             if due:
                 self.train(due)
+            if save_path is not None and save_freq > 0 and self.num_timesteps // save_freq > saved_at // save_freq:
+                self.save(save_path, given)
+                saved_at = self.num_timesteps
         for callback_k in callbacks:
             callback_k.on_training_end()
         return self
@@ -200,6 +272,79 @@ class SeedBatch:
         for k, row in enumerate(self._rows):
             row.grad = gradients[k] if k in due else None
         self.optimizer.step()
+
+
+class RunPickler(cloudpickle.Pickler):
+    """
+    cloudpickle (a run holds closures: its schedules, its envs' makers), with three exceptions:
+
+    - a replay buffer is saved with the rows it has filled: SB3 allocates its arrays whole at the start (Pac-Man's
+      buffer of 250,000 transitions takes 7.5 GB), and they are allocated so again on load;
+    - SB3 loggers are left out: their files are the caller's;
+    - a Monitor's open csv file is saved as its name and length: on load it is cut back to the episodes it held
+      then, and appended to.
+    """
+
+    def reducer_override(self, obj: Any) -> Any:
+        if isinstance(obj, BaseBuffer):
+            n_filled = obj.buffer_size if obj.full else obj.pos
+            return refilled_buffer, (type(obj), {key: filled_rows(value, obj.buffer_size, n_filled) for key, value in vars(obj).items()})
+        if isinstance(obj, Logger):
+            return no_logger, ()
+        if isinstance(obj, ResultsWriter):
+            obj.file_handler.flush()
+            return reopened_monitor_file, (obj.file_handler.name, obj.file_handler.tell(), tuple(obj.logger.fieldnames[3:]))
+        return super().reducer_override(obj)
+
+
+#: ``torch.save``'s ``pickle_module`` for :meth:`SeedBatch.save`.
+RUN_PICKLING = types.SimpleNamespace(Pickler=RunPickler, __name__="sb3_nsr.common.seed_batch.RUN_PICKLING")
+
+
+@dataclass(frozen=True)
+class FilledRows:
+    """The first rows of a buffer's array, and the shape the whole array has. The rows are a tensor on the array's
+    memory, so that ``torch.save`` writes them straight to the file (a numpy array is first pickled in memory)."""
+
+    rows: th.Tensor
+    shape: tuple[int, ...]
+
+    def refilled(self) -> np.ndarray:
+        rows = self.rows.numpy()
+        array = np.zeros(self.shape, dtype=rows.dtype)
+        array[: len(rows)] = rows
+        return array
+
+
+def filled_rows(value: Any, buffer_size: int, n_filled: int) -> Any:
+    """A buffer's attribute with its arrays of ``buffer_size`` rows (alone or in a dict, as a dict buffer's
+    observations are) cut to their first ``n_filled``."""
+    if isinstance(value, dict):
+        return {key: filled_rows(item, buffer_size, n_filled) for key, item in value.items()}
+    if isinstance(value, np.ndarray) and value.ndim > 0 and value.shape[0] == buffer_size:
+        return FilledRows(th.from_numpy(np.ascontiguousarray(value[:n_filled])), value.shape)
+    return value
+
+
+def refilled_buffer(buffer_class: type, state: dict[str, Any]) -> BaseBuffer:
+    def refilled(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {key: refilled(item) for key, item in value.items()}
+        return value.refilled() if isinstance(value, FilledRows) else value
+
+    buffer = buffer_class.__new__(buffer_class)
+    buffer.__dict__.update({key: refilled(value) for key, value in state.items()})
+    return buffer
+
+
+def no_logger() -> None:
+    return None
+
+
+def reopened_monitor_file(filename: str, length: int, extra_keys: tuple[str, ...]) -> ResultsWriter:
+    # The episodes that a killed run wrote after its last save are played again after the load.
+    os.truncate(filename, length)
+    return ResultsWriter(filename, extra_keys=extra_keys, override_existing=False)
 
 
 def concatenate(samples: Sequence[Any]) -> Any:

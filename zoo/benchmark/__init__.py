@@ -42,7 +42,19 @@ folder's six learners the baselines of its tables, metrics and figures.
 ``--budget small`` runs the same pipeline with tiny budgets, to check it end to end; its numbers mean nothing.
 """
 
-from zoo.benchmark.launchers import Job, code_version, local_launcher, plan, ray_launcher, run_batch, run_job, run_suite, seed_batches
+from zoo.benchmark.launchers import (
+    SAVES_PER_BATCH,
+    Job,
+    batch_file,
+    code_version,
+    local_launcher,
+    plan,
+    ray_launcher,
+    run_batch,
+    run_job,
+    run_suite,
+    seed_batches,
+)
 from zoo.benchmark.report import (
     Curves,
     after_the_nsr_phase,
@@ -85,6 +97,8 @@ from zoo.callbacks import TEAM_ALONE
 from zoo.benchmark.cli import main
 
 __all__ = [
+    "batch_file",
+    "SAVES_PER_BATCH",
     "after_the_nsr_phase",
     "ALL_ALGOS",
     "BASELINE",

@@ -25,7 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="runs at a time (with --launcher ray, the local instance's CPUs)")
     parser.add_argument("--seed-batch", type=int, default=1, metavar="K",
                         help="train up to K seeds of a label in one process, as one seed batch "
-                        "(sb3_nsr.SeedBatch); resuming stays per seed")
+                        "(sb3_nsr.SeedBatch), saved at every tenth of its budget: a killed suite takes a batch up "
+                        "where it was saved (local launcher)")
     parser.add_argument("--launcher", choices=("local", "ray"), default="local",
                         help="a local process pool, or one Ray task per run (pip install 'sb3-nsr[distributed]')")
     parser.add_argument("--address", default=None, help="with --launcher ray: the cluster (auto, or host:port); "

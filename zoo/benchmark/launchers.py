@@ -19,6 +19,11 @@ from zoo.callbacks import TEAM_ALONE
 from zoo.runs import in_fresh_processes, shipped_run
 
 
+#: A seed batch is saved this many times over its budget (``SeedBatch.save``: its runs whole, their callbacks with
+#: them), so that a suite killed mid-batch takes the batch up where it was saved; the file goes once the batch ends.
+SAVES_PER_BATCH = 10
+
+
 @dataclass(frozen=True)
 class Job:
     experiment: str
@@ -54,12 +59,29 @@ def run_batch(jobs: tuple[Job, ...]) -> list[dict[str, Any]]:
     runs = [_prepared_run(job) for job in jobs]
     n_timesteps = runs[0][0].n_timesteps
     start = time.perf_counter()
+    taken_up_at = None
     if len(runs) == 1:
         runs[0][0].model.learn(n_timesteps, callback=runs[0][1])
     else:
-        SeedBatch([shipped.model for shipped, _ in runs]).learn(n_timesteps, callback=[callbacks for _, callbacks in runs])
+        saved = batch_file(jobs)
+        save_every = dict(save_path=saved, save_freq=max(n_timesteps // SAVES_PER_BATCH, 1))
+        if saved.is_file():  # a batch killed mid-run: taken up where it was saved, as if it had not stopped
+            batch = SeedBatch.load(saved)
+            taken_up_at = batch.num_timesteps
+            runs = [(replace(shipped, model=learner), callbacks) for (shipped, _), learner, callbacks in zip(runs, batch.learners, batch.callbacks)]
+            batch.learn(n_timesteps - taken_up_at, callback=batch.callbacks, reset_num_timesteps=False, **save_every)
+        else:
+            batch = SeedBatch([shipped.model for shipped, _ in runs])
+            batch.learn(n_timesteps, callback=[callbacks for _, callbacks in runs], **save_every)
+        saved.unlink(missing_ok=True)
     seconds = time.perf_counter() - start
-    return [_finished_run(job, shipped, callbacks[0], seconds, len(jobs)) for job, (shipped, callbacks) in zip(jobs, runs)]
+    return [_finished_run(job, shipped, callbacks[0], seconds, len(jobs), taken_up_at) for job, (shipped, callbacks) in zip(jobs, runs)]
+
+
+def batch_file(jobs: tuple[Job, ...]) -> Path:
+    """Where a seed batch of ``jobs`` is saved as it runs (:data:`SAVES_PER_BATCH`): beside its seeds' folders, named
+    by them, so that a suite rerun with another ``--seed-batch`` starts its batches anew."""
+    return Path(jobs[0].run_dir).parent / f"seed_batch_{'_'.join(str(job.seed) for job in jobs)}.pt"
 
 
 def _prepared_run(job: Job) -> tuple[Any, list[Any]]:
@@ -79,7 +101,7 @@ def _prepared_run(job: Job) -> tuple[Any, list[Any]]:
     return shipped, callbacks
 
 
-def _finished_run(job: Job, shipped: Any, evaluation: Any, seconds: float, seed_batch: int) -> dict[str, Any]:
+def _finished_run(job: Job, shipped: Any, evaluation: Any, seconds: float, seed_batch: int, taken_up_at: int | None = None) -> dict[str, Any]:
     run_dir = Path(job.run_dir)
     model = shipped.model
     result = {
@@ -89,6 +111,8 @@ def _finished_run(job: Job, shipped: Any, evaluation: Any, seconds: float, seed_
         "routed_fraction": getattr(model, "routed_fraction", None), "last_return": evaluation.last_mean_reward,
         "nsr_phase_steps": getattr(model, "nsr_phase_steps", None),
     }  # fmt: skip
+    if taken_up_at is not None:  # its seconds are its last process's, from this step on
+        result["taken_up_at"] = taken_up_at
     if job.seed == 0 and job.label == "nsr_qmix":
         model.save(run_dir / "model.zip")  # the report's similarity and trajectory figures read the grid worlds'
     (run_dir / "result.json").write_text(json.dumps(result, indent=1) + "\n")
