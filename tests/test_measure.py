@@ -159,3 +159,19 @@ def test_throughput_tables_are_made_from_the_rounds_by_hand(tmp_path, monkeypatc
     dqn = {"kind": "dqn", "steps": 100, "rounds": 2, "rows": [
         {"team_id": "T-v0", "source_id": "S-v0", "VDN": [100, 300], "QMIX": [50, 50], "DQN": [100, 200]}]}  # fmt: skip
     assert "| `T-v0` | 200 | 50 | 150 (`S-v0`) | 1.25 (1.00-1.50) | 0.38 (0.25-0.50) |" in throughput.dqn_table(dqn)
+
+
+def test_same_learning_tells_equal_runs_from_runs_that_differ(tmp_path):
+    import shutil
+
+    from measure import same_learning
+
+    # A copy of this checkout is the same code; with one yaml number changed it is not.
+    for name in ("sb3_nsr", "wrappers", "zoo", "hyperparams", "measure"):
+        shutil.copytree(same_learning.ROOT / name, tmp_path / name, ignore=shutil.ignore_patterns("__pycache__"))
+    (row,) = same_learning.compare(tmp_path, 400, algos=("qmix",), tasks=("GridWorldMap1-v0",))
+    assert row["equal"] and row["largest_difference"] == 0.0 and row["updates"] == [80, 80]
+    entry = tmp_path / "hyperparams" / "qmix.yml"
+    entry.write_text(entry.read_text().replace("  learning_rate: 1.0e-3\n  gamma: 0.9\n", "  learning_rate: 2.0e-3\n  gamma: 0.9\n", 1))
+    (row,) = same_learning.compare(tmp_path, 400, algos=("qmix",), tasks=("GridWorldMap1-v0",))
+    assert not row["equal"] and row["largest_difference"] > 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import sys
 import time
 from pathlib import Path
@@ -63,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("benchmarks") / f"{args.suite}_{args.budget}"
     out.mkdir(parents=True, exist_ok=True)
     if not args.report_only:
-        log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}.json"
+        # Named by its start and its process: two invocations started in the same second keep a file each.
+        log = out / "invocations" / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.json"
         jobs = plan(experiments, args.seeds, args.budget, out, args.hyperparams, args.algos, task_modules, args.labels)
         run_suite(jobs, args.workers, log, args.launcher, args.address, args.seed_batch)
     path = report(args.suite, SUITES[args.suite], out, args.threshold_from)
